@@ -1,0 +1,5 @@
+import sys
+
+from wallguard.cli import main
+
+sys.exit(main())
