@@ -145,9 +145,7 @@ class Mount:
             raise ValidationError(message)
 
     @classmethod
-    def from_rpy(
-        cls, x: float, y: float, z: float, roll: float, pitch: float, yaw: float
-    ) -> Mount:
+    def from_rpy(cls, x: float, y: float, z: float, roll: float, pitch: float, yaw: float) -> Mount:
         r = rpy_to_matrix(roll, pitch, yaw)
         return cls(x, y, z, tuple(tuple(float(v) for v in row) for row in r))
 
@@ -387,7 +385,9 @@ def _sensor_from_dict(data: dict[str, Any], where: str) -> SensorDescription:
             allowed = {"x", "y", "z", "roll", "pitch", "yaw", "rotation"}
             extra = set(t) - allowed
             if extra:
-                message = f"{w}: unknown field(s) {sorted(extra)!r}; expected some of {sorted(allowed)!r}"
+                message = (
+                    f"{w}: unknown field(s) {sorted(extra)!r}; expected some of {sorted(allowed)!r}"
+                )
                 raise SensorFileError(message)
             xyz = (_number(w, t, "x", 0.0), _number(w, t, "y", 0.0), _number(w, t, "z", 0.0))
             if "rotation" in t:
@@ -482,4 +482,3 @@ __all__ = [
     "SensorFileError",
     "rpy_to_matrix",
 ]
-

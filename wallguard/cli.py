@@ -13,10 +13,9 @@ import pkgutil
 import sys
 from collections.abc import Sequence
 
-from interfaces.errors import WallGuardError
-
 import wallguard
 import wallguard.commands
+from interfaces.errors import WallGuardError
 
 
 def build_parser() -> argparse.ArgumentParser:
