@@ -1,0 +1,258 @@
+"""Velocity correction (the paper's eqs. 7-10), integrated as the dynamic system it is.
+
+Eq. 7 reads M_e dX'' + B_e dX' + K_e dX = F_e + F_o with the velocity increment
+dX' = X'_e - X'_v (eq. 10: X'_v = X'_e - dX'), where X'_e is the nominal (operator's or
+planner's) velocity and X'_v the corrected one the robot is commanded. The paper drops
+M_e and K_e (eq. 8) so that dX' = (F_e + F_o) / B_e (eq. 9); WallGuard keeps them in the
+parameters (default 0) and integrates the full form.
+
+F_o contains M_i r'' and B_i r' of the robot's own motion: the corrected velocity is the
+state of an ODE, not a closed-form output. Each step of length h solves, for X'_v at the
+end of the step (with obstacle geometry n, r and layer frozen at the start):
+
+    M_e (dX'_{k+1} - dX'_k)/h + B_e dX'_{k+1} + K_e (dX_k + h dX'_{k+1})
+        = F_e + sum_p [ M n (n.(X'_v,k+1 - X'_v,k)/h - n.A_o) + B n r'_{k+1} + K (r - q) n ]
+
+which is linear in X'_v,k+1 (a 2x2 solve): inertia and damping implicit, springs at the
+start of the step (symplectic Euler: no energy drift in the stiff inner wall), and no
+finite difference across a layer change, so nothing spikes when a wall is crossed.
+Damping that saturates or acts only on approach is taken at the start of the step.
+Finally |X'_v| is limited to the robot's speed limit, keeping the direction.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from avoidance.impedance import (
+    Forces,
+    damped_rate,
+    forces_from_rates,
+    layer_terms,
+    radial_rates,
+)
+from avoidance.params import ImpedanceParams
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True)
+class CorrectionState:
+    """The model's state between steps.
+
+    Attributes:
+        velocity: (2,) X'_v, the corrected (commanded) velocity, m/s.
+        increment: (2,) dX' = X'_e - X'_v of the last step, m/s.
+        displacement: (2,) dX, the integral of dX' (the lag behind the nominal motion), m.
+    """
+
+    velocity: tuple[float, float] = (0.0, 0.0)
+    increment: tuple[float, float] = (0.0, 0.0)
+    displacement: tuple[float, float] = (0.0, 0.0)
+
+    @classmethod
+    def moving_at(cls, velocity: npt.ArrayLike) -> CorrectionState:
+        """A state in which the robot already moves at ``velocity`` (2,) m/s, uncorrected."""
+        vx, vy = (float(v) for v in np.asarray(velocity, dtype=np.float64).reshape(2))
+        return cls(velocity=(vx, vy))
+
+
+@dataclass(frozen=True, slots=True)
+class CorrectionResult:
+    """One step of the model.
+
+    Attributes:
+        state: the state after the step.
+        velocity: (2,) X'_v after speed limiting, m/s (what the robot is commanded).
+        force: (2,) F_o, newtons (eq. 6), with the step's acceleration and rates.
+        forces: the per-obstacle / per-layer breakdown.
+        acceleration: (2,) (X'_v,k+1 - X'_v,k) / h, m/s^2.
+        saturated: whether the speed limit cut the commanded speed.
+    """
+
+    state: CorrectionState
+    velocity: FloatArray
+    force: FloatArray
+    forces: Forces
+    acceleration: FloatArray
+    saturated: bool
+
+
+def correct_velocity(
+    params: ImpedanceParams,
+    state: CorrectionState,
+    robot_position: npt.ArrayLike,
+    obstacle_positions: npt.ArrayLike,
+    nominal_velocity: npt.ArrayLike,
+    dt: float,
+    *,
+    obstacle_velocities: npt.ArrayLike | None = None,
+    obstacle_accelerations: npt.ArrayLike | None = None,
+    external_force: npt.ArrayLike = (0.0, 0.0),
+    previous_nominal: npt.ArrayLike | None = None,
+    speed_limit: float = math.inf,
+) -> CorrectionResult:
+    """Advance the corrected velocity by one step of ``dt`` seconds (eqs. 7-10).
+
+    Args:
+        state: the state after the previous step.
+        robot_position: (2,) X_e, metres, a non-rotating frame (world or odometry).
+        obstacle_positions: (P, 2) X_o, nearest points of the obstacles, metres, same frame.
+        nominal_velocity: (2,) X'_e, m/s: the operator's or planner's velocity now.
+        obstacle_velocities, obstacle_accelerations: (P, 2), zero for static obstacles.
+        external_force: (2,) F_e, newtons.
+        previous_nominal: (2,) X'_e of the previous step (for M_e); defaults to the current one.
+        speed_limit: the robot's maximum speed, m/s.
+    """
+    if not (dt > 0 and math.isfinite(dt)):
+        message = f"dt must be a finite number > 0 (seconds), got {dt!r}"
+        raise ValueError(message)
+    h = float(dt)
+    x_e = np.asarray(robot_position, dtype=np.float64).reshape(2)
+    x_o = np.asarray(obstacle_positions, dtype=np.float64).reshape(-1, 2)
+    p = len(x_o)
+    v_o = np.zeros((p, 2)) if obstacle_velocities is None else np.asarray(obstacle_velocities, dtype=np.float64).reshape(p, 2)
+    a_o = (
+        np.zeros((p, 2))
+        if obstacle_accelerations is None
+        else np.asarray(obstacle_accelerations, dtype=np.float64).reshape(p, 2)
+    )
+    v_nom = np.asarray(nominal_velocity, dtype=np.float64).reshape(2)
+    v_nom_prev = v_nom if previous_nominal is None else np.asarray(previous_nominal, dtype=np.float64).reshape(2)
+    f_e = np.asarray(external_force, dtype=np.float64).reshape(2)
+    v_k = np.asarray(state.velocity, dtype=np.float64)
+    u_k = np.asarray(state.increment, dtype=np.float64)
+    d_k = np.asarray(state.displacement, dtype=np.float64)
+    m_e = np.asarray(params.robot.mass)
+    b_e = np.asarray(params.robot.damping)
+    k_e = np.asarray(params.robot.stiffness)
+
+    terms = layer_terms(params, x_e[None, :] - x_o)  # eqs. 1-3
+    n = terms.normal
+    rate_k, _ = radial_rates(terms, v_k[None, :] - v_o, np.zeros((p, 2)))
+    clipped = damped_rate(params, rate_k)
+    implicit = np.isclose(clipped, rate_k)  # damping linear in the new velocity
+    spring = (terms.stiffness * terms.distance[:, None] - terms.spring_offset) * n
+
+    # Unknown: v = X'_v,k+1. Left: sum of matrices acting on v; right: constants.
+    # Robot side: M_e ((v_nom - v) - u_k)/h + B_e (v_nom - v) + K_e (d_k + h (v_nom - v))
+    diag_robot = m_e / h + b_e + k_e * h
+    lhs = np.diag(diag_robot)
+    rhs = m_e * (v_nom - u_k) / h + b_e * v_nom + k_e * (d_k + h * v_nom) - f_e
+    # Obstacle side, moved to the left with a minus sign (robot side = F_e + F_o).
+    outer = n[:, :, None] * n[:, None, :]  # (P, 2, 2) n n^T
+    mass_rows = terms.mass[:, :, None] * outer / h  # diag(M) n n^T / h
+    damp_rows = np.where(implicit[:, None, None], terms.damping[:, :, None] * outer, 0.0)
+    lhs = lhs + mass_rows.sum(axis=0) + damp_rows.sum(axis=0)
+    const = (
+        terms.mass * (-(n @ v_k if p else 0.0) / h - np.einsum("pj,pj->p", n, a_o))[:, None] * n
+        if p
+        else np.zeros((0, 2))
+    )
+    if p:
+        n_dot_vo = np.einsum("pj,pj->p", n, v_o)
+        damp_const = np.where(
+            implicit[:, None], -terms.damping * n_dot_vo[:, None] * n, terms.damping * clipped[:, None] * n
+        )
+        rhs = rhs - (const + damp_const + spring).sum(axis=0)
+    v = np.linalg.solve(lhs, rhs)
+
+    acceleration = (v - v_k) / h
+    rate_new, _ = radial_rates(terms, v[None, :] - v_o, np.zeros((p, 2)))
+    rate_used = np.where(implicit, rate_new, clipped)
+    accel_used = np.einsum("pj,pj->p", n, acceleration[None, :] - a_o) if p else np.zeros(0)
+    forces = forces_from_rates(params, terms, rate_used, accel_used)
+
+    speed = float(np.hypot(*v))
+    saturated = speed > speed_limit
+    if saturated:
+        v = v * (speed_limit / speed)
+    u = v_nom - v
+    displacement = d_k + h * u
+    new_state = CorrectionState(
+        velocity=(float(v[0]), float(v[1])),
+        increment=(float(u[0]), float(u[1])),
+        displacement=(float(displacement[0]), float(displacement[1])),
+    )
+    return CorrectionResult(
+        state=new_state,
+        velocity=v,
+        force=forces.total,
+        forces=forces,
+        acceleration=acceleration,
+        saturated=saturated,
+    )
+
+
+class ImpedanceController:
+    """The model with its state: call :meth:`step` once per control tick.
+
+    Inputs are in a non-rotating frame (world or odometry); a caller that perceives
+    obstacles in the robot base frame rotates them (and their velocities) by the
+    robot's heading first.
+    """
+
+    def __init__(
+        self,
+        params: ImpedanceParams,
+        initial_velocity: npt.ArrayLike = (0.0, 0.0),
+        speed_limit: float = math.inf,
+        substep: float = 0.002,
+    ) -> None:
+        self.params = params
+        self.speed_limit = speed_limit
+        self.substep = substep
+        self.state = CorrectionState.moving_at(initial_velocity)
+        self._previous_nominal: FloatArray | None = None
+
+    def reset(self, velocity: npt.ArrayLike = (0.0, 0.0)) -> None:
+        """Forget the past: the robot moves at ``velocity`` (2,) m/s."""
+        self.state = CorrectionState.moving_at(velocity)
+        self._previous_nominal = None
+
+    def step(
+        self,
+        robot_position: npt.ArrayLike,
+        obstacle_positions: npt.ArrayLike,
+        nominal_velocity: npt.ArrayLike,
+        dt: float,
+        *,
+        obstacle_velocities: npt.ArrayLike | None = None,
+        external_force: npt.ArrayLike = (0.0, 0.0),
+    ) -> CorrectionResult:
+        """Advance by ``dt`` seconds, in sub-steps of at most ``substep`` seconds with the
+        robot and obstacles moving at their velocities in between (a tick of a 30 Hz
+        camera is far longer than the stiff wall allows)."""
+        x_e = np.asarray(robot_position, dtype=np.float64).reshape(2).copy()
+        x_o = np.asarray(obstacle_positions, dtype=np.float64).reshape(-1, 2).copy()
+        v_o = (
+            np.zeros_like(x_o)
+            if obstacle_velocities is None
+            else np.asarray(obstacle_velocities, dtype=np.float64).reshape(-1, 2)
+        )
+        n_sub = max(1, math.ceil(dt / self.substep - 1e-9))
+        h = dt / n_sub
+        result: CorrectionResult | None = None
+        for _ in range(n_sub):
+            result = correct_velocity(
+                self.params,
+                self.state,
+                x_e,
+                x_o,
+                nominal_velocity,
+                h,
+                obstacle_velocities=v_o,
+                external_force=external_force,
+                previous_nominal=self._previous_nominal,
+                speed_limit=self.speed_limit,
+            )
+            self.state = result.state
+            self._previous_nominal = np.asarray(nominal_velocity, dtype=np.float64).reshape(2)
+            x_e = x_e + h * result.velocity
+            x_o = x_o + h * v_o
+        assert result is not None
+        return result
