@@ -1,0 +1,80 @@
+"""Impedance parameters: presets, TOML round trip, and clear errors for bad files."""
+
+from __future__ import annotations
+
+import pytest
+
+from avoidance import (
+    ImpedanceParams,
+    Layer,
+    ParameterError,
+    load_params,
+    params_from_dict,
+    preset,
+    preset_names,
+    resolve_params,
+)
+
+
+def test_the_papers_two_parameter_sets_are_presets():
+    assert {"paper-exp1", "paper-exp2"} <= set(preset_names())
+    exp1 = preset("paper-exp1")
+    assert exp1.radii == (0.6,)
+    assert exp1.layers[0].mass == (10.0, 10.0) and exp1.layers[0].damping == (5.0, 5.0)
+    assert exp1.layers[0].stiffness == (10.0, 10.0)
+    exp2 = preset("paper-exp2")
+    assert exp2.radii == (0.6, 0.4)
+    assert exp2.layers[1].mass == (16.8, 16.8) and exp2.layers[1].stiffness == (1000.0, 1000.0)
+    assert exp2.robot.damping == (2.0, 2.0) and exp2.robot.mass == (0.0, 0.0)
+
+
+def test_parameters_round_trip_through_their_file_structure(tmp_path):
+    params = preset("paper-exp2")
+    assert params_from_dict(params.to_dict()) == params
+
+
+def test_scalars_mean_the_same_value_on_both_axes():
+    params = params_from_dict({"layers": [{"radius": 0.5, "stiffness": 3.0}], "robot": {"damping": 1.5}})
+    assert params.layers[0].stiffness == (3.0, 3.0) and params.robot.damping == (1.5, 1.5)
+
+
+def write(tmp_path, text: str):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("[[layers]]\nradius = 0.4\n[[layers]]\nradius = 0.6\n", "strictly decreasing"),
+        ("[[layers]]\nradius = 0.6\nstiffness = -1.0\n", "layers[0]: Layer.stiffness must be >= 0"),
+        ("[[layers]]\nradius = 0.6\nmass = [1.0, 2.0, 3.0]\n", "Layer.mass must have 2 elements"),
+        ("[[layers]]\nstiffness = 1.0\n", "layers[0]: missing field 'radius'"),
+        ("[[layers]]\nradius = 0.6\nspring = 1.0\n", "unknown field(s) ['spring']"),
+        ("[robot]\ndamping = 0.0\n[[layers]]\nradius = 0.6\n", "RobotImpedance.damping must be > 0"),
+        ("layers = []\n", "'layers' must be a non-empty array"),
+        ("layering = \"nested\"\n[[layers]]\nradius = 0.6\n", "layering must be 'exclusive' or 'cumulative'"),
+        ("[[layers]\nradius = 0.6\n", "not valid TOML"),
+    ],
+)
+def test_bad_parameter_files_get_errors_naming_the_file_and_field(tmp_path, text, expected):
+    path = write(tmp_path, text)
+    with pytest.raises(ParameterError) as info:
+        load_params(path)
+    assert expected in str(info.value)
+    assert str(path) in str(info.value)
+
+
+def test_a_missing_parameter_file_or_unknown_preset_is_reported():
+    with pytest.raises(FileNotFoundError):
+        load_params("/nonexistent/params.toml")
+    with pytest.raises(ParameterError, match="neither a parameter preset"):
+        resolve_params("paper-exp9")
+
+
+def test_layers_are_validated_on_construction():
+    with pytest.raises(ParameterError, match="radius must be a finite number > 0"):
+        Layer(radius=0.0)
+    with pytest.raises(ParameterError, match="at least one Layer"):
+        ImpedanceParams(layers=())

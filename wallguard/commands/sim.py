@@ -1,0 +1,67 @@
+"""``wallguard sim SCENE``: closed-loop simulation of a scene with the impedance model."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+
+def register(sub: Any) -> None:
+    parser = sub.add_parser(
+        "sim",
+        help="simulate a scene in closed loop",
+        description=(
+            "Run a scene (TOML/JSON file or shipped scene name) with the impedance model. "
+            "Writes trajectory.csv, summary.json and params.json to --out."
+        ),
+    )
+    parser.add_argument("scene", help="scene file, or the name of a shipped scene (e.g. paper_exp1)")
+    parser.add_argument("--out", required=True, type=Path, help="output folder")
+    add_model_arguments(parser)
+    parser.add_argument(
+        "--robot", choices=("pointmass", "diffdrive"), default="pointmass",
+        help="the paper's point mass (default), or a differential drive tracked with eqs. 11-13",
+    )
+    parser.add_argument("--plots", action="store_true", help="also write path.png and timeseries.png")
+    parser.set_defaults(handler=run)
+
+
+def add_model_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--params", help="parameter preset (paper-exp1, paper-exp2) or TOML file; default: the scene's")
+    parser.add_argument("--be", type=float, help="override the robot damping B_e [N s/m]")
+    parser.add_argument("--layering", choices=("exclusive", "cumulative"), help="override the layering")
+    parser.add_argument("--damping", choices=("both", "approach"), help="override the damping mode")
+
+
+def resolve_model(args: argparse.Namespace, scene_params: str):
+    from dataclasses import replace
+
+    from avoidance import resolve_params
+
+    params = resolve_params(args.params or scene_params)
+    if args.be is not None:
+        params = params.with_robot_damping(args.be)
+    if args.layering:
+        params = replace(params, layering=args.layering)
+    if args.damping:
+        params = replace(params, damping_mode=args.damping)
+    return params
+
+
+def run(args: argparse.Namespace) -> int:
+    from datasets.scene import load_scene
+    from wallguard.plots import plot_paths, plot_time_series
+    from wallguard.sim import simulate, write_outputs
+
+    scene = load_scene(args.scene)
+    params = resolve_model(args, scene.params)
+    result = simulate(scene, params, robot=args.robot)
+    paths = write_outputs(result, args.out)
+    if args.plots:
+        plot_paths(scene, params, result.trajectory, args.out / "path.png")
+        plot_time_series(result.trajectory, args.out / "timeseries.png")
+    print(json.dumps(result.summary, indent=2))
+    print(f"wrote {', '.join(str(p) for p in paths.values())}")
+    return 0
