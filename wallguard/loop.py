@@ -1,0 +1,601 @@
+"""The one loop: frame source -> perception -> tracks -> model -> tracker -> robot.
+
+One :class:`Loop` serves the three uses of WallGuard; only the source and the robot
+differ:
+
+* offline (``wallguard process``): a recording, the robot absent (its pose from the
+  recording's ground truth, or fixed), the commands logged;
+* live (``wallguard live``): a camera or a bag in real time, the Create 2 or its emulator
+  (or a simulated robot), with a stalled-sensor and a lost-port stop;
+* simulated: the renderer at the simulated robot's pose, on a virtual clock.
+
+:meth:`Loop.tick` handles one frame: it reads the robot's pose, perceives the frame's
+obstacles (robot base frame), moves them into the non-rotating odometry frame the model
+works in, asks the operator for the nominal velocity, steps the impedance model by the
+time since the previous frame, turns the corrected velocity into wheel speeds with the
+paper's tracker (eqs. 11-13), writes them to the robot, and stamps every stage
+(:class:`~wallguard.latency.FrameTimes`). Sinks (file writers, the rerun logger) receive
+each :class:`Tick`.
+
+:func:`run_live` drives the loop in (real or virtual) time with the safety stops;
+:func:`run_frames` drives it over a finite recording as fast as it can.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from avoidance import ImpedanceController, ImpedanceParams
+from interfaces.errors import ValidationError, WallGuardError
+from interfaces.frames import Frame
+from interfaces.obstacle import Obstacle
+from robot.tracker import Tracker, TrackerParams
+from wallguard.latency import FrameTimes
+from wallguard.operator import Operator
+
+FloatArray = npt.NDArray[np.float64]
+Pose = tuple[float, float, float]
+
+
+class LoopError(WallGuardError):
+    """The loop cannot go on (a robot link that cannot be restored, a bad setting)."""
+
+
+# -- what the loop talks to --------------------------------------------------------------
+
+
+class PerceptionResultLike(Protocol):
+    """What the loop reads from a perception result (``perception.PerceptionResult``)."""
+
+    @property
+    def obstacles(self) -> Sequence[Obstacle]: ...
+
+    @property
+    def timings(self) -> Mapping[str, float]: ...
+
+
+class Perceiver(Protocol):
+    """Frame -> obstacles in the robot base frame (``perception.Pipeline`` and the oracle).
+
+    ``pose`` is the robot's odometry pose (x, y, theta) when the frame arrived, for
+    trackers that work in a non-rotating frame.
+    """
+
+    def perceive(self, frame: Frame, pose: Pose) -> Perceived: ...
+
+
+@dataclass(frozen=True, slots=True)
+class Perceived:
+    """Obstacles of one frame, as the loop uses them.
+
+    Attributes:
+        obstacles: tracked obstacles, robot base frame (``Obstacle.nearest`` is X_o).
+        velocities_world: (P, 2) m/s, the obstacles' velocities in the odometry frame.
+        timings: seconds per perception stage (keys of :data:`wallguard.latency.STAGES`).
+        points_base: (N, 3) float metres, robot base frame, the points perception kept
+            above the floor (None when the perceiver has none, e.g. the oracle).
+        raw: the perceiver's own result object (for loggers), or None.
+    """
+
+    obstacles: tuple[Obstacle, ...]
+    velocities_world: FloatArray
+    timings: Mapping[str, float] = field(default_factory=dict)
+    points_base: FloatArray | None = None
+    raw: Any = None
+
+
+class RobotBackend(Protocol):
+    """A robot the loop drives: the Create 2, its emulator, a simulated or an absent one."""
+
+    def pose(self) -> Pose:
+        """(x, y, theta) metres, metres, radians: odometry (what the model uses)."""
+        ...
+
+    def velocity(self) -> tuple[float, float, float]:
+        """(vx, vy, omega): m/s in the odometry frame, rad/s."""
+        ...
+
+    def drive(self, left: float, right: float) -> None:
+        """Command wheel speeds, m/s (raises :class:`RobotLinkError` if the link is lost)."""
+        ...
+
+    def stop(self) -> None:
+        """Zero both wheels now (best effort: never raises)."""
+        ...
+
+    def advance(self, now: float) -> None:
+        """Let a simulated robot move up to clock time ``now`` (no-op for real ones)."""
+        ...
+
+    def close(self) -> None:
+        """Stop and release the robot (the Create 2 is left in Passive)."""
+        ...
+
+
+class RobotLinkError(WallGuardError):
+    """The connection to the robot is gone (serial port lost, emulator closed)."""
+
+
+class Sink(Protocol):
+    """Receives every tick (file writers, the rerun logger)."""
+
+    def write(self, tick: Tick) -> None: ...
+
+
+# -- parameters --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class LoopParams:
+    """Settings of the loop.
+
+    Attributes:
+        speed_limit: m/s, the largest corrected speed (Create 2: 0.5).
+        frame_period: seconds, the model's step for the first frame (later: the time since
+            the previous frame).
+        max_step: seconds; a longer gap between frames (a late or resumed sensor) is
+            stepped as this long, so the model never integrates across a stall.
+        stall_timeout: seconds without a frame before the robot is stopped (live).
+        resume_frames: after a stall, frames needed before the robot moves again.
+    """
+
+    speed_limit: float = 0.5
+    frame_period: float = 1.0 / 30.0
+    max_step: float = 0.2
+    stall_timeout: float = 0.15
+    resume_frames: int = 2
+
+    def __post_init__(self) -> None:
+        for name in ("speed_limit", "frame_period", "max_step", "stall_timeout"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                message = f"LoopParams.{name} must be a finite number > 0, got {value!r}"
+                raise ValidationError(message)
+        if not (isinstance(self.resume_frames, int) and self.resume_frames >= 1):
+            message = f"LoopParams.resume_frames must be an integer >= 1, got {self.resume_frames!r}"
+            raise ValidationError(message)
+
+
+# -- one tick ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Tick:
+    """Everything the loop did with one frame.
+
+    Attributes:
+        index: the frame's index in its sequence.
+        timestamp: the frame's own time, seconds.
+        t: seconds since the run's first frame (frame time).
+        dt: seconds the model was stepped by.
+        pose: (x, y, theta) odometry pose the model used.
+        obstacles: perceived obstacles, robot base frame.
+        obstacles_world: (P, 2) metres, X_o in the odometry frame.
+        velocities_world: (P, 2) m/s, obstacle velocities in the odometry frame.
+        layers: (P,) the layer acting on each obstacle (0 = outermost), -1 outside all.
+        nominal: (2,) X'_e, m/s, odometry frame.
+        velocity: (2,) X'_v, the corrected velocity, m/s, odometry frame.
+        force: (2,) F_o, newtons, odometry frame.
+        layer_forces: (I, 2) newtons per layer.
+        wheels: (left, right) m/s as written to the robot.
+        saturated: whether the speed limit cut the corrected speed.
+        times: the frame's monotonic timestamps.
+        frame: the frame itself (for loggers), or None.
+        perceived: the perception result.
+        state: "run", or "resume" while the loop waits for the sensor to settle after a stall.
+    """
+
+    index: int
+    timestamp: float
+    t: float
+    dt: float
+    pose: Pose
+    obstacles: tuple[Obstacle, ...]
+    obstacles_world: FloatArray
+    velocities_world: FloatArray
+    layers: npt.NDArray[np.int64]
+    nominal: FloatArray
+    velocity: FloatArray
+    force: FloatArray
+    layer_forces: FloatArray
+    wheels: tuple[float, float]
+    saturated: bool
+    times: FrameTimes
+    frame: Frame | None
+    perceived: Perceived
+    state: str = "run"
+
+    @property
+    def speed(self) -> float:
+        """|X'_v|, m/s."""
+        return float(np.hypot(*self.velocity))
+
+
+def base_to_world(pose: Pose, points_base: npt.ArrayLike) -> FloatArray:
+    """(P, 2) points, metres, robot base frame -> odometry frame at ``pose`` (x, y, theta)."""
+    p = np.asarray(points_base, dtype=np.float64).reshape(-1, 2)
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    base2world = np.array([[c, -s], [s, c]])
+    return p @ base2world.T + np.array(pose[:2])
+
+
+def rotate_to_world(theta: float, vectors_base: npt.ArrayLike) -> FloatArray:
+    """(P, 2) vectors (velocities, forces) in the base frame -> the odometry frame."""
+    v = np.asarray(vectors_base, dtype=np.float64).reshape(-1, 2)
+    c, s = math.cos(theta), math.sin(theta)
+    return v @ np.array([[c, -s], [s, c]]).T
+
+
+def world_to_base(pose: Pose, points_world: npt.ArrayLike) -> FloatArray:
+    """(P, 2) points in the odometry frame -> the robot base frame at ``pose``."""
+    p = np.asarray(points_world, dtype=np.float64).reshape(-1, 2) - np.array(pose[:2])
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return p @ np.array([[c, s], [-s, c]]).T
+
+
+class Loop:
+    """The loop's state (the model, the tracker, the previous frame) and its one step.
+
+    Args:
+        perceiver: frame -> base-frame obstacles.
+        params: the impedance model's parameters.
+        operator: where the nominal velocity comes from.
+        robot: what the wheel speeds are written to.
+        tracker: the eqs. 11-13 tracker's parameters (its speed limit bounds the wheels).
+        settings: the loop's own settings.
+        sinks: each receives every tick.
+        clock: monotonic seconds for the latency stamps.
+    """
+
+    def __init__(
+        self,
+        perceiver: Perceiver,
+        params: ImpedanceParams,
+        operator: Operator,
+        robot: RobotBackend,
+        *,
+        tracker: TrackerParams | None = None,
+        settings: LoopParams | None = None,
+        sinks: Iterable[Sink] = (),
+        clock: Callable[[], float] = time.perf_counter,
+    ) -> None:
+        self.perceiver = perceiver
+        self.params = params
+        self.operator = operator
+        self.robot = robot
+        self.settings = settings if settings is not None else LoopParams()
+        tracker_params = tracker if tracker is not None else TrackerParams(
+            max_wheel_speed=max(self.settings.speed_limit, 0.05)
+        )
+        self.tracker = Tracker(tracker_params)
+        self.controller = ImpedanceController(params, speed_limit=self.settings.speed_limit)
+        self.sinks = list(sinks)
+        self.clock = clock
+        self.previous_timestamp: float | None = None
+        self.first_timestamp: float | None = None
+        self.ticks = 0
+        self._settling = 0
+
+    def checkpoint(self) -> dict[str, Any]:
+        """Everything that carries over from one frame to the next (the perceiver's
+        tracks, the model's and the tracker's state, the operator), for ``--resume``.
+        The objects are the live ones: pickle the result to keep it."""
+        return {
+            "perceiver": self.perceiver,
+            "controller": self.controller,
+            "tracker": self.tracker,
+            "operator": self.operator,
+            "previous_timestamp": self.previous_timestamp,
+            "first_timestamp": self.first_timestamp,
+            "ticks": self.ticks,
+            "settling": self._settling,
+        }
+
+    def restore(self, checkpoint: Mapping[str, Any]) -> None:
+        """Continue from a :meth:`checkpoint` (typically unpickled)."""
+        self.perceiver = checkpoint["perceiver"]
+        self.controller = checkpoint["controller"]
+        self.tracker = checkpoint["tracker"]
+        self.operator = checkpoint["operator"]
+        self.previous_timestamp = checkpoint["previous_timestamp"]
+        self.first_timestamp = checkpoint["first_timestamp"]
+        self.ticks = checkpoint["ticks"]
+        self._settling = checkpoint["settling"]
+
+    def stalled(self) -> None:
+        """The sensor stalled: stop the robot, and let the next frames settle first."""
+        self.robot.stop()
+        self.tracker.reset()
+        self.controller.reset((0.0, 0.0))
+        self._settling = self.settings.resume_frames
+        self.previous_timestamp = None
+
+    def tick(self, frame: Frame, arrival: float | None = None) -> Tick:
+        """Handle one frame (see the module docstring); ``arrival`` defaults to now."""
+        arrival = self.clock() if arrival is None else arrival
+        pose = self.robot.pose()
+        start = self.clock()
+        perceived = self.perceiver.perceive(frame, pose)
+        perception_end = self.clock()
+
+        if self.first_timestamp is None:
+            self.first_timestamp = frame.timestamp
+        if self.previous_timestamp is None:
+            dt = self.settings.frame_period
+        else:
+            dt = frame.timestamp - self.previous_timestamp
+            if not dt > 0.0:
+                dt = self.settings.frame_period  # repeated or out-of-order stamp
+            dt = min(dt, self.settings.max_step)
+        self.previous_timestamp = frame.timestamp
+
+        nearest_base = np.array([o.nearest for o in perceived.obstacles], dtype=np.float64).reshape(-1, 2)
+        obstacles_world = base_to_world(pose, nearest_base)
+        velocities_world = np.asarray(perceived.velocities_world, dtype=np.float64).reshape(-1, 2)
+        position = np.array(pose[:2], dtype=np.float64)
+        nominal = np.asarray(self.operator.nominal(frame.timestamp, pose), dtype=np.float64).reshape(2)
+        result = self.controller.step(
+            position, obstacles_world, nominal, dt, obstacle_velocities=velocities_world
+        )
+        force_done = self.clock()
+
+        state = "run"
+        if self._settling > 0:
+            # after a stall: perceive and model, but keep the wheels still until the
+            # sensor has delivered resume_frames frames in a row
+            self._settling -= 1
+            state = "resume"
+            wheels = (0.0, 0.0)
+            self.controller.reset((0.0, 0.0))
+        else:
+            velocity = (float(result.velocity[0]), float(result.velocity[1]))
+            wheels = self.tracker.wheel_speeds(pose, velocity, dt)
+        self.robot.drive(*wheels)
+        command_done = self.clock()
+
+        times = FrameTimes.from_timings(
+            frame=frame.index,
+            timestamp=frame.timestamp,
+            arrival=min(arrival, start),
+            perception_start=start,
+            timings=perceived.timings,
+            perception_end=perception_end,
+            force=force_done,
+            command=command_done,
+        )
+        tick = Tick(
+            index=frame.index,
+            timestamp=frame.timestamp,
+            t=frame.timestamp - self.first_timestamp,
+            dt=dt,
+            pose=pose,
+            obstacles=tuple(perceived.obstacles),
+            obstacles_world=obstacles_world,
+            velocities_world=velocities_world,
+            layers=np.asarray(result.forces.layer, dtype=np.int64).reshape(-1),
+            nominal=nominal,
+            velocity=np.asarray(result.velocity, dtype=np.float64).copy(),
+            force=np.asarray(result.force, dtype=np.float64).copy(),
+            layer_forces=np.asarray(result.forces.per_layer, dtype=np.float64).copy(),
+            wheels=(float(wheels[0]), float(wheels[1])),
+            saturated=bool(result.saturated),
+            times=times,
+            frame=frame,
+            perceived=perceived,
+            state=state,
+        )
+        self.ticks += 1
+        for sink in self.sinks:
+            sink.write(tick)
+        return tick
+
+
+# -- driving the loop --------------------------------------------------------------------
+
+
+def run_frames(
+    loop: Loop, frames: Iterable[Frame], *, on_tick: Callable[[Tick], None] | None = None
+) -> Iterator[Tick]:
+    """Run the loop over a finite sequence of frames as fast as it goes (offline)."""
+    for frame in frames:
+        arrival = loop.clock()
+        loop.robot.advance(frame.timestamp)
+        tick = loop.tick(frame, arrival)
+        if on_tick is not None:
+            on_tick(tick)
+        yield tick
+
+
+class LiveSource(Protocol):
+    """A source of frames in time: ``next_frame`` waits at most ``timeout`` seconds."""
+
+    def next_frame(self, timeout: float) -> tuple[Frame, float] | None:
+        """(frame, arrival time on the run's clock), or None when none came in time."""
+        ...
+
+    def close(self) -> None: ...
+
+
+class Clock(Protocol):
+    """The run's time: real (monotonic) or virtual (simulation)."""
+
+    def now(self) -> float: ...
+
+    def sleep(self, seconds: float) -> None: ...
+
+
+class RealClock:
+    """Monotonic wall-clock time, seconds."""
+
+    def now(self) -> float:
+        return time.perf_counter()
+
+    def sleep(self, seconds: float) -> None:
+        if seconds > 0:
+            time.sleep(seconds)
+
+
+class VirtualClock:
+    """Simulated time: :meth:`sleep` advances it at once."""
+
+    def __init__(self, start: float = 0.0) -> None:
+        self.t = start
+
+    def now(self) -> float:
+        return self.t
+
+    def sleep(self, seconds: float) -> None:
+        if seconds > 0:
+            self.t += seconds
+
+
+@dataclass(slots=True)
+class RunReport:
+    """How a live or simulated run ended.
+
+    Attributes:
+        reason: "duration", "operator" (goal reached or quit), "interrupted" (Ctrl-C),
+            "frames" (the source ran out), "robot-lost" (the link could not be restored).
+        ticks: frames handled.
+        stalls: times the sensor stalled (robot stopped).
+        stall_times: clock times at which each stall was detected (robot stopped).
+        link_losses: times the robot link failed.
+        link_loss_times: clock times at which each link loss was handled.
+        duration: seconds of clock time the run took.
+    """
+
+    reason: str = ""
+    ticks: int = 0
+    stalls: int = 0
+    stall_times: list[float] = field(default_factory=list)
+    link_losses: int = 0
+    link_loss_times: list[float] = field(default_factory=list)
+    duration: float = 0.0
+
+
+def run_live(
+    loop: Loop,
+    source: LiveSource,
+    clock: Clock,
+    *,
+    duration: float = math.inf,
+    on_tick: Callable[[Tick], None] | None = None,
+    on_event: Callable[[str, float], None] | None = None,
+    reconnect: Callable[[], bool] | None = None,
+) -> RunReport:
+    """Drive the loop from a live source until ``duration`` or the operator is done.
+
+    Safety:
+      * no frame within ``loop.settings.stall_timeout``: the robot is stopped at once
+        (and stays stopped until the sensor delivers again);
+      * the robot link fails (:class:`RobotLinkError`): the robot is stopped (the back-end
+        tries its best), ``reconnect`` is tried once per stall period, and the run ends
+        with ``reason = "robot-lost"`` if it is None or keeps failing for 5 s;
+      * Ctrl-C (KeyboardInterrupt) and any error: the robot is stopped and closed (the
+        Create 2 left in Passive) by the caller's ``finally`` around this call; here the
+        robot is stopped before the exception propagates.
+    """
+    report = RunReport()
+    start = clock.now()
+    timeout = loop.settings.stall_timeout
+    last_frame = start
+    stalled = False
+    lost_since: float | None = None
+
+    def event(name: str) -> None:
+        if on_event is not None:
+            on_event(name, clock.now())
+
+    try:
+        while True:
+            now = clock.now()
+            if now - start >= duration:
+                report.reason = "duration"
+                break
+            if loop.operator.finished:
+                report.reason = "operator"
+                break
+            # the stall clock runs from the last frame, not from this call
+            wait = timeout if stalled else max(0.0, last_frame + timeout - now)
+            got = source.next_frame(wait)
+            now = clock.now()
+            loop.robot.advance(now)
+            if got is None:
+                if not stalled:
+                    stalled = True
+                    loop.stalled()
+                    report.stalls += 1
+                    report.stall_times.append(now)
+                    event("stall")
+                if getattr(source, "exhausted", False):
+                    report.reason = "frames"
+                    break
+                continue
+            frame, arrival = got
+            last_frame = now
+            if stalled:
+                stalled = False
+                event("sensor-back")
+            try:
+                if lost_since is not None:
+                    if reconnect is None or not reconnect():
+                        if now - lost_since > 5.0:
+                            report.reason = "robot-lost"
+                            break
+                        continue
+                    lost_since = None
+                    loop.stalled()  # settle before moving again
+                    event("robot-back")
+                tick = loop.tick(frame, arrival)
+            except RobotLinkError:
+                loop.robot.stop()
+                loop.stalled()
+                report.link_losses += 1
+                report.link_loss_times.append(clock.now())
+                event("robot-lost")
+                if lost_since is None:
+                    lost_since = clock.now()
+                if reconnect is None:
+                    report.reason = "robot-lost"
+                    break
+                continue
+            report.ticks += 1
+            if on_tick is not None:
+                on_tick(tick)
+    except BaseException:
+        loop.robot.stop()
+        raise
+    finally:
+        report.duration = clock.now() - start
+    loop.robot.stop()
+    return report
+
+
+__all__ = [
+    "Clock",
+    "LiveSource",
+    "Loop",
+    "LoopError",
+    "LoopParams",
+    "Perceived",
+    "Perceiver",
+    "RealClock",
+    "RobotBackend",
+    "RobotLinkError",
+    "RunReport",
+    "Sink",
+    "Tick",
+    "VirtualClock",
+    "base_to_world",
+    "rotate_to_world",
+    "run_frames",
+    "run_live",
+    "world_to_base",
+]
