@@ -100,6 +100,15 @@ class _PointMass:
             self.theta = math.atan2(command[1], command[0])
 
 
+#: The Create 2's wheel speed limit, m/s (Open Interface: +-500 mm/s).
+CREATE2_MAX_WHEEL_SPEED = 0.5
+
+
+def diffdrive_speed_limit(scene: Scene) -> float:
+    """The differential drive's speed limit: the scene's, capped at the Create 2's wheels."""
+    return min(CREATE2_MAX_WHEEL_SPEED, scene.robot.max_speed)
+
+
 class _DiffDrive:
     """A kinematic differential drive following X'_v through the paper's tracker."""
 
@@ -107,9 +116,9 @@ class _DiffDrive:
         from robot import DiffDriveRobot, Tracker, TrackerParams
 
         r = scene.robot
-        params = TrackerParams(wheel_base=r.wheel_base, max_wheel_speed=max(0.5, r.max_speed))
+        params = TrackerParams(wheel_base=r.wheel_base, max_wheel_speed=diffdrive_speed_limit(scene))
         self.tracker = Tracker(params)
-        self.robot = DiffDriveRobot(params, x=r.x, y=r.y, theta=r.theta)
+        self.robot = DiffDriveRobot(params.drive_params(), pose=(r.x, r.y, r.theta))
         self.position = np.array([r.x, r.y], dtype=np.float64)
         self.theta = r.theta
         self.velocity = np.zeros(2)
@@ -150,9 +159,14 @@ def simulate(
     body: _PointMass | _DiffDrive = _PointMass(scene) if robot == "pointmass" else _DiffDrive(scene)
     clearance = Clearance(scene)
     v0 = nominal_velocity(scene, body.position)
-    controller = ImpedanceController(params, initial_velocity=v0, speed_limit=scene.robot.max_speed)
     if robot == "pointmass":
+        speed_limit = scene.robot.max_speed
         body.velocity = v0.copy()
+    else:
+        # the differential drive starts at rest and accelerates within its wheel limits
+        speed_limit = diffdrive_speed_limit(scene)
+        v0 = np.zeros(2)
+    controller = ImpedanceController(params, initial_velocity=v0, speed_limit=speed_limit)
     out_dt = scene.dt
     h = min(integration_step, out_dt)
     steps_per_output = max(1, round(out_dt / h))

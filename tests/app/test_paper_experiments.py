@@ -73,3 +73,17 @@ def test_a_robot_damping_too_low_for_exp2_never_reaches_the_stiff_wall():
     _, _, result = experiment("exp2", b_e=0.5)
     final_gap = 2.0 - result.trajectory[-1, 1]
     assert final_gap > 0.45  # e_ss = 0.5 * 0.2 / 1 = 0.1 m into the 0.6 m wall
+
+
+def test_a_tracked_differential_drive_on_exp1_reaches_the_target_without_contact():
+    """`wallguard sim --robot diffdrive`: eqs. 11-13 turn the corrected velocity into wheels."""
+    scene, _, result = experiment("exp1", robot="diffdrive")
+    assert result.summary["reached_goal"] and not result.summary["collided"]
+    # within the Create 2's 0.5 m/s wheels, and it turned (theta varies) to pass obstacles
+    assert result.summary["max_speed_mps"] <= 0.5 + 1e-6
+    assert np.ptp(result.trajectory[:, 3]) > 0.1
+
+
+def test_a_tracked_differential_drive_on_exp2_stops_before_the_obstacle():
+    _, _, result = experiment("exp2", robot="diffdrive")
+    assert result.summary["stopped"] and not result.summary["collided"]
