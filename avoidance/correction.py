@@ -115,14 +115,18 @@ def correct_velocity(
     x_e = np.asarray(robot_position, dtype=np.float64).reshape(2)
     x_o = np.asarray(obstacle_positions, dtype=np.float64).reshape(-1, 2)
     p = len(x_o)
-    v_o = np.zeros((p, 2)) if obstacle_velocities is None else np.asarray(obstacle_velocities, dtype=np.float64).reshape(p, 2)
+    v_o = (
+        np.zeros((p, 2))
+        if obstacle_velocities is None
+        else np.asarray(obstacle_velocities, dtype=np.float64).reshape(p, 2)
+    )
     a_o = (
         np.zeros((p, 2))
         if obstacle_accelerations is None
         else np.asarray(obstacle_accelerations, dtype=np.float64).reshape(p, 2)
     )
     v_nom = np.asarray(nominal_velocity, dtype=np.float64).reshape(2)
-    v_nom_prev = v_nom if previous_nominal is None else np.asarray(previous_nominal, dtype=np.float64).reshape(2)
+    v_nom if previous_nominal is None else np.asarray(previous_nominal, dtype=np.float64).reshape(2)
     f_e = np.asarray(external_force, dtype=np.float64).reshape(2)
     v_k = np.asarray(state.velocity, dtype=np.float64)
     u_k = np.asarray(state.increment, dtype=np.float64)
@@ -156,7 +160,9 @@ def correct_velocity(
     if p:
         n_dot_vo = np.einsum("pj,pj->p", n, v_o)
         damp_const = np.where(
-            implicit[:, None], -terms.damping * n_dot_vo[:, None] * n, terms.damping * clipped[:, None] * n
+            implicit[:, None],
+            -terms.damping * n_dot_vo[:, None] * n,
+            terms.damping * clipped[:, None] * n,
         )
         rhs = rhs - (const + damp_const + spring).sum(axis=0)
     v = np.linalg.solve(lhs, rhs)

@@ -167,7 +167,11 @@ def virtual_forces(
     x_e = np.asarray(robot_position, dtype=np.float64).reshape(2)
     x_o = _as_points("obstacle_positions", obstacle_positions)
     p = len(x_o)
-    v_o = np.zeros((p, 2)) if obstacle_velocities is None else _as_points("obstacle_velocities", obstacle_velocities)
+    v_o = (
+        np.zeros((p, 2))
+        if obstacle_velocities is None
+        else _as_points("obstacle_velocities", obstacle_velocities)
+    )
     a_o = (
         np.zeros((p, 2))
         if obstacle_accelerations is None
@@ -186,7 +190,9 @@ def forces_from_rates(
     """Eq. 4 summed (eqs. 5, 6) given r' (already saturated) and r'' per obstacle."""
     n = terms.normal
     spring = terms.stiffness * terms.distance[:, None] - terms.spring_offset  # sum_i K_i (r - q_i)
-    per_obstacle = (terms.mass * accel[:, None] + terms.damping * rate[:, None] + spring) * n  # eq. 4
+    per_obstacle = (
+        terms.mass * accel[:, None] + terms.damping * rate[:, None] + spring
+    ) * n  # eq. 4
     # per-layer split (for logging): each active layer's own share
     n_layers = len(params.layers)
     per_layer = np.zeros((n_layers, 2))
@@ -198,7 +204,9 @@ def forces_from_rates(
         b = np.asarray(layer.damping)
         k = np.asarray(layer.stiffness)
         share = (
-            m * accel[mask, None] + b * rate[mask, None] + k * (terms.distance[mask, None] - layer.radius)
+            m * accel[mask, None]
+            + b * rate[mask, None]
+            + k * (terms.distance[mask, None] - layer.radius)
         ) * n[mask]
         per_layer[i] = share.sum(axis=0)
     radii = np.asarray(params.radii)

@@ -148,14 +148,10 @@ class ImpedanceParams:
                 )
                 raise ParameterError(message)
         if self.layering not in ("exclusive", "cumulative"):
-            message = (
-                f"ImpedanceParams.layering must be 'exclusive' or 'cumulative', got {self.layering!r}"
-            )
+            message = f"ImpedanceParams.layering must be 'exclusive' or 'cumulative', got {self.layering!r}"
             raise ParameterError(message)
         if self.damping_mode not in ("both", "approach"):
-            message = (
-                f"ImpedanceParams.damping_mode must be 'both' or 'approach', got {self.damping_mode!r}"
-            )
+            message = f"ImpedanceParams.damping_mode must be 'both' or 'approach', got {self.damping_mode!r}"
             raise ParameterError(message)
         rate = self.max_penetration_rate
         if not (isinstance(rate, (int, float)) and rate > 0):
@@ -203,7 +199,9 @@ def params_from_dict(data: dict[str, Any], where: str = "params") -> ImpedancePa
     """Validate the parameter file structure; ``where`` names the source in errors."""
     unknown = set(data) - _TOP
     if unknown:
-        message = f"{where}: unknown field(s) {sorted(unknown)!r}; expected some of {sorted(_TOP)!r}"
+        message = (
+            f"{where}: unknown field(s) {sorted(unknown)!r}; expected some of {sorted(_TOP)!r}"
+        )
         raise ParameterError(message)
     raw_layers = data.get("layers")
     if not isinstance(raw_layers, list) or not raw_layers:
@@ -217,7 +215,9 @@ def params_from_dict(data: dict[str, Any], where: str = "params") -> ImpedancePa
             raise ParameterError(message)
         extra = set(table) - _LAYER
         if extra:
-            message = f"{w}: unknown field(s) {sorted(extra)!r}; expected some of {sorted(_LAYER)!r}"
+            message = (
+                f"{w}: unknown field(s) {sorted(extra)!r}; expected some of {sorted(_LAYER)!r}"
+            )
             raise ParameterError(message)
         if "radius" not in table:
             message = f"{w}: missing field 'radius' (metres)"

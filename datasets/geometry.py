@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
+from pathlib import Path
 
 import fcl
 import numpy as np
@@ -51,7 +52,7 @@ def _rot_z(yaw: float) -> npt.NDArray[np.float64]:
 def _read_mesh(path: str) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int32]]:
     import open3d as o3d
 
-    mesh = o3d.io.read_triangle_mesh(path)
+    mesh = o3d.io.read_triangle_mesh(Path(path))
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     triangles = np.asarray(mesh.triangles, dtype=np.int32)
     if len(vertices) == 0 or len(triangles) == 0:
@@ -80,7 +81,10 @@ def placed_mesh(
 
 
 def _box_nearest(
-    center: tuple[float, float], size: tuple[float, float], yaw: float, point: npt.NDArray[np.float64]
+    center: tuple[float, float],
+    size: tuple[float, float],
+    yaw: float,
+    point: npt.NDArray[np.float64],
 ) -> npt.NDArray[np.float64]:
     c, s = math.cos(yaw), math.sin(yaw)
     rel = point - np.asarray(center)
@@ -134,7 +138,9 @@ def _mesh_model(obstacle: MeshObstacle) -> fcl.BVHModel:
     return model
 
 
-def _mesh_nearest(obstacle: MeshObstacle, p: npt.NDArray[np.float64], t: float) -> npt.NDArray[np.float64]:
+def _mesh_nearest(
+    obstacle: MeshObstacle, p: npt.NDArray[np.float64], t: float
+) -> npt.NDArray[np.float64]:
     x, y = obstacle_xy_at(obstacle, t)
     mesh = fcl.CollisionObject(
         _mesh_model(obstacle), fcl.Transform(np.array([x, y, obstacle.position[2]]))
@@ -173,13 +179,17 @@ class Clearance:
     footprint penetrates an obstacle (EPA depth).
     """
 
-    def __init__(self, scene: Scene, robot_radius: float | None = None, robot_height: float | None = None):
+    def __init__(
+        self, scene: Scene, robot_radius: float | None = None, robot_height: float | None = None
+    ):
         self.scene = scene
         radius = scene.robot.radius if robot_radius is None else robot_radius
         height = scene.robot.height if robot_height is None else robot_height
         self._robot_height = height
         self._robot = fcl.CollisionObject(fcl.Cylinder(radius, height), fcl.Transform())
-        self._objects: list[tuple[fcl.CollisionObject, SceneObstacle, float, npt.NDArray[np.float64]]] = []
+        self._objects: list[
+            tuple[fcl.CollisionObject, SceneObstacle, float, npt.NDArray[np.float64]]
+        ] = []
         for obstacle in scene.obstacles:
             geometry, rotation, z = _obstacle_geometry(obstacle)
             obj = fcl.CollisionObject(geometry, fcl.Transform(rotation, np.zeros(3)))

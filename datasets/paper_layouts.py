@@ -42,11 +42,24 @@ def exp1_scene(seed: int = EXP1_SEED, n_obstacles: int = 5, min_gap: float = 1.2
         for k, p in enumerate(points)
     )
     robot = RobotSpec(
-        x=0.0, y=0.0, theta=0.0, radius=CREATE2_RADIUS, speed=0.6, mode="goal",
-        goal=(5.0, 0.0), goal_tolerance=0.05, max_speed=1.0,
+        x=0.0,
+        y=0.0,
+        theta=0.0,
+        radius=CREATE2_RADIUS,
+        speed=0.6,
+        mode="goal",
+        goal=(5.0, 0.0),
+        goal_tolerance=0.05,
+        max_speed=1.0,
     )
-    return Scene(robot=robot, obstacles=obstacles, duration=30.0, dt=0.01, params="paper-exp1",
-                 name="paper_exp1")
+    return Scene(
+        robot=robot,
+        obstacles=obstacles,
+        duration=30.0,
+        dt=0.01,
+        params="paper-exp1",
+        name="paper_exp1",
+    )
 
 
 def exp2_scene() -> Scene:
@@ -58,11 +71,23 @@ def exp2_scene() -> Scene:
         PointObstacle(position=(2.0, 0.0), height=0.5, name="on-path"),
     )
     robot = RobotSpec(
-        x=0.0, y=0.0, theta=0.0, radius=CREATE2_RADIUS, speed=0.2, mode="constant",
-        velocity=(0.2, 0.0), max_speed=1.0,
+        x=0.0,
+        y=0.0,
+        theta=0.0,
+        radius=CREATE2_RADIUS,
+        speed=0.2,
+        mode="constant",
+        velocity=(0.2, 0.0),
+        max_speed=1.0,
     )
-    return Scene(robot=robot, obstacles=obstacles, duration=20.0, dt=0.01, params="paper-exp2",
-                 name="paper_exp2")
+    return Scene(
+        robot=robot,
+        obstacles=obstacles,
+        duration=20.0,
+        dt=0.01,
+        params="paper-exp2",
+        name="paper_exp2",
+    )
 
 
 def _toml(data: dict, header: str) -> str:

@@ -143,7 +143,9 @@ def load_scene(path: str | Path) -> Scene:
     return scene_from_dict(data, where=str(p), base_dir=p.parent, default_name=p.stem)
 
 
-def _num(where: str, key: str, value: Any, *, positive: bool = False, min_value: float | None = None) -> float:
+def _num(
+    where: str, key: str, value: Any, *, positive: bool = False, min_value: float | None = None
+) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         message = f"{where}: field {key!r} must be a finite number, got {value!r}"
         raise SceneFileError(message)
@@ -166,7 +168,9 @@ def _vec(where: str, key: str, value: Any, n: int) -> tuple[float, ...]:
 def _check_fields(where: str, table: dict[str, Any], allowed: set[str], required: set[str]) -> None:
     unknown = set(table) - allowed
     if unknown:
-        message = f"{where}: unknown field(s) {sorted(unknown)!r}; expected some of {sorted(allowed)!r}"
+        message = (
+            f"{where}: unknown field(s) {sorted(unknown)!r}; expected some of {sorted(allowed)!r}"
+        )
         raise SceneFileError(message)
     missing = required - set(table)
     if missing:
@@ -238,7 +242,9 @@ def _obstacle_from_dict(where: str, table: Any, base_dir: Path | None) -> SceneO
             position=(px, py),
             height=height,
             velocity=velocity,
-            render_radius=_num(where, "render_radius", table.get("render_radius", 0.02), positive=True),
+            render_radius=_num(
+                where, "render_radius", table.get("render_radius", 0.02), positive=True
+            ),
             name=name,
         )
     if kind == "circle":
@@ -292,7 +298,9 @@ def _obstacle_from_dict(where: str, table: Any, base_dir: Path | None) -> SceneO
     vertices, _ = placed_mesh(obstacle)
     top = float(vertices[:, 2].max())
     if top <= 0:
-        message = f"{where}: mesh {str(mesh_path)!r} lies entirely below the floor (top z = {top:.3f} m)"
+        message = (
+            f"{where}: mesh {str(mesh_path)!r} lies entirely below the floor (top z = {top:.3f} m)"
+        )
         raise SceneFileError(message)
     return MeshObstacle(
         path=obstacle.path,
@@ -354,7 +362,12 @@ def scene_from_dict(
     )
 
 
-_KIND_OF = {PointObstacle: "point", CircleObstacle: "circle", BoxObstacle: "box", MeshObstacle: "mesh"}
+_KIND_OF = {
+    PointObstacle: "point",
+    CircleObstacle: "circle",
+    BoxObstacle: "box",
+    MeshObstacle: "mesh",
+}
 
 
 def scene_to_dict(scene: Scene) -> dict[str, Any]:

@@ -118,7 +118,7 @@ class Mount:
     x: float = 0.0
     y: float = 0.0
     z: float = 0.0
-    rotation: tuple[tuple[float, float, float], ...] = (
+    rotation: tuple[tuple[float, ...], ...] = (
         (1.0, 0.0, 0.0),
         (0.0, 1.0, 0.0),
         (0.0, 0.0, 1.0),

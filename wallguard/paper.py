@@ -83,11 +83,15 @@ def sweep_robot_damping(values: list[float], out_csv: Path) -> list[dict[str, ob
             {
                 "B_e": b_e,
                 "exp1_reached_goal": r1.summary["reached_goal"],
-                "exp1_time_to_goal_s": None if r1.summary["time_to_goal_s"] is None else round(r1.summary["time_to_goal_s"], 2),
+                "exp1_time_to_goal_s": None
+                if r1.summary["time_to_goal_s"] is None
+                else round(r1.summary["time_to_goal_s"], 2),
                 "exp1_min_clearance_m": round(r1.summary["min_clearance_m"], 4),
                 "exp1_max_accel_mps2": round(r1.summary["max_accel_mps2"], 2),
                 "exp2_stopped": r2.summary["stopped"],
-                "exp2_stop_time_s": None if r2.summary["stop_time_s"] is None else round(r2.summary["stop_time_s"], 2),
+                "exp2_stop_time_s": None
+                if r2.summary["stop_time_s"] is None
+                else round(r2.summary["stop_time_s"], 2),
                 "exp2_rest_distance_m": round(obstacle_x - float(final[1]), 4),
                 "exp2_min_clearance_m": round(r2.summary["min_clearance_m"], 4),
             }

@@ -38,14 +38,31 @@ def plot_paths(
             ax.plot(cx, cy, "ks", ms=5, label=label)
             for i, layer in enumerate(params.layers):
                 ax.add_patch(
-                    plt.Circle((cx, cy), layer.radius, fill=False, ls="--", lw=0.8, color=colours[i],
-                               label=f"wall q{i + 1} = {layer.radius} m" if k == 0 else None)
+                    plt.Circle(
+                        (cx, cy),
+                        layer.radius,
+                        fill=False,
+                        ls="--",
+                        lw=0.8,
+                        color=colours[i],
+                        label=f"wall q{i + 1} = {layer.radius} m" if k == 0 else None,
+                    )
                 )
         elif isinstance(obstacle, CircleObstacle):
-            ax.add_patch(plt.Circle(obstacle.center, obstacle.radius, color="k", alpha=0.6, label=label))
+            ax.add_patch(
+                plt.Circle(obstacle.center, obstacle.radius, color="k", alpha=0.6, label=label)
+            )
             for i, layer in enumerate(params.layers):
-                ax.add_patch(plt.Circle(obstacle.center, obstacle.radius + layer.radius, fill=False,
-                                        ls="--", lw=0.8, color=colours[i]))
+                ax.add_patch(
+                    plt.Circle(
+                        obstacle.center,
+                        obstacle.radius + layer.radius,
+                        fill=False,
+                        ls="--",
+                        lw=0.8,
+                        color=colours[i],
+                    )
+                )
         elif isinstance(obstacle, BoxObstacle):
             sx, sy = obstacle.size
             c, s = math.cos(obstacle.yaw), math.sin(obstacle.yaw)
@@ -58,7 +75,9 @@ def plot_paths(
     ax.plot(trajectory[:, 1], trajectory[:, 2], "r-", lw=1.5, label="robot path")
     r = scene.robot
     ax.add_patch(plt.Circle((r.x, r.y), r.radius, fill=False, color="r", lw=0.8))
-    ax.add_patch(plt.Circle((trajectory[-1, 1], trajectory[-1, 2]), r.radius, fill=False, color="r", lw=0.8))
+    ax.add_patch(
+        plt.Circle((trajectory[-1, 1], trajectory[-1, 2]), r.radius, fill=False, color="r", lw=0.8)
+    )
     ax.plot(r.x, r.y, "go", label="start")
     if r.mode == "goal" and r.goal is not None:
         ax.plot(*r.goal, "b*", ms=10, label="target")

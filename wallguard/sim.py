@@ -116,7 +116,9 @@ class _DiffDrive:
         from robot import DiffDriveRobot, Tracker, TrackerParams
 
         r = scene.robot
-        params = TrackerParams(wheel_base=r.wheel_base, max_wheel_speed=diffdrive_speed_limit(scene))
+        params = TrackerParams(
+            wheel_base=r.wheel_base, max_wheel_speed=diffdrive_speed_limit(scene)
+        )
         self.tracker = Tracker(params)
         self.robot = DiffDriveRobot(params.drive_params(), pose=(r.x, r.y, r.theta))
         self.position = np.array([r.x, r.y], dtype=np.float64)
@@ -171,7 +173,7 @@ def simulate(
     h = min(integration_step, out_dt)
     steps_per_output = max(1, round(out_dt / h))
     h = out_dt / steps_per_output
-    n_outputs = int(math.floor(scene.duration / out_dt + 1e-9))
+    n_outputs = math.floor(scene.duration / out_dt + 1e-9)
     period = control_period or h
     rows: list[list[float]] = []
     layer_rows: list[FloatArray] = []
@@ -189,8 +191,18 @@ def simulate(
         c = clearance.minimum(float(body.position[0]), float(body.position[1]), t)
         speed = float(np.hypot(*body.velocity))
         rows.append(
-            [t, body.position[0], body.position[1], body.theta, body.velocity[0], body.velocity[1],
-             speed, force[0], force[1], c if math.isfinite(c) else float("nan")]
+            [
+                t,
+                body.position[0],
+                body.position[1],
+                body.theta,
+                body.velocity[0],
+                body.velocity[1],
+                speed,
+                force[0],
+                force[1],
+                c if math.isfinite(c) else float("nan"),
+            ]
         )
         layer_rows.append(layer_force.copy())
 
@@ -206,7 +218,9 @@ def simulate(
                 obstacle_now = positions
             else:
                 obstacle_now = positions + (t - last_read) * velocities
-            result = controller.step(body.position, obstacle_now, v_nom, h, obstacle_velocities=velocities)
+            result = controller.step(
+                body.position, obstacle_now, v_nom, h, obstacle_velocities=velocities
+            )
             force = result.force
             layer_force = result.forces.per_layer
             body.step(result.velocity, h)
@@ -301,6 +315,8 @@ def read_trajectory(path: Path) -> FloatArray:
         reader = csv.reader(handle)
         header = next(reader)
         if tuple(header) != TRAJECTORY_COLUMNS:
-            message = f"{path}: expected columns {','.join(TRAJECTORY_COLUMNS)}, got {','.join(header)}"
+            message = (
+                f"{path}: expected columns {','.join(TRAJECTORY_COLUMNS)}, got {','.join(header)}"
+            )
             raise ValueError(message)
         return np.array([[float(v) for v in row] for row in reader], dtype=np.float64)

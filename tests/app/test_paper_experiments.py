@@ -59,7 +59,13 @@ def test_exp2_slows_and_comes_to_rest_before_the_obstacle_on_its_path_without_co
 def test_paper_command_writes_the_figures_and_reports_the_claims(tmp_path, capsys):
     status = main(["paper", "exp2", "--out", str(tmp_path)])
     assert status == 0
-    for name in ("trajectory.csv", "summary.json", "params.json", "fig3_path.png", "fig4_timeseries.png"):
+    for name in (
+        "trajectory.csv",
+        "summary.json",
+        "params.json",
+        "fig3_path.png",
+        "fig4_timeseries.png",
+    ):
         assert (tmp_path / name).stat().st_size > 0
     assert (tmp_path / "fig3_path.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     out = capsys.readouterr().out
@@ -77,7 +83,7 @@ def test_a_robot_damping_too_low_for_exp2_never_reaches_the_stiff_wall():
 
 def test_a_tracked_differential_drive_on_exp1_reaches_the_target_without_contact():
     """`wallguard sim --robot diffdrive`: eqs. 11-13 turn the corrected velocity into wheels."""
-    scene, _, result = experiment("exp1", robot="diffdrive")
+    _scene, _, result = experiment("exp1", robot="diffdrive")
     assert result.summary["reached_goal"] and not result.summary["collided"]
     # within the Create 2's 0.5 m/s wheels, and it turned (theta varies) to pass obstacles
     assert result.summary["max_speed_mps"] <= 0.5 + 1e-6

@@ -22,8 +22,17 @@ radius = 0.15
 """
 
 SUMMARY_KEYS = {
-    "reached_goal", "collided", "min_clearance_m", "time_s", "time_to_goal_s", "stopped",
-    "stop_time_s", "path_length_m", "max_speed_mps", "max_accel_mps2", "max_jerk_mps3",
+    "reached_goal",
+    "collided",
+    "min_clearance_m",
+    "time_s",
+    "time_to_goal_s",
+    "stopped",
+    "stop_time_s",
+    "path_length_m",
+    "max_speed_mps",
+    "max_accel_mps2",
+    "max_jerk_mps3",
 }
 
 
@@ -34,7 +43,11 @@ def test_sim_writes_trajectory_summary_and_resolved_params(tmp_path):
     assert main(["sim", str(scene), "--out", str(out), "--be", "3.0", "--plots"]) == 0
     with (out / "trajectory.csv").open() as handle:
         header = next(csv.reader(handle))
-    assert tuple(header) == TRAJECTORY_COLUMNS == ("t", "x", "y", "theta", "vx", "vy", "speed", "fx", "fy", "clearance")
+    assert (
+        tuple(header)
+        == TRAJECTORY_COLUMNS
+        == ("t", "x", "y", "theta", "vx", "vy", "speed", "fx", "fy", "clearance")
+    )
     trajectory = read_trajectory(out / "trajectory.csv")
     assert trajectory[0, 0] == 0.0 and abs(trajectory[1, 0] - 0.05) < 1e-9
     summary = json.loads((out / "summary.json").read_text())
@@ -49,7 +62,7 @@ def test_sim_writes_trajectory_summary_and_resolved_params(tmp_path):
 
 def test_sim_reports_a_bad_scene_file_and_writes_nothing(tmp_path, capsys):
     scene = tmp_path / "s.toml"
-    scene.write_text("[robot]\nmode = \"goal\"\n")
+    scene.write_text('[robot]\nmode = "goal"\n')
     out = tmp_path / "out"
     assert main(["sim", str(scene), "--out", str(out)]) == 2
     assert "mode 'goal' needs field 'goal'" in capsys.readouterr().err

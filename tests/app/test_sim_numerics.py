@@ -36,7 +36,9 @@ def ode_penetration(layer: Layer, b_e: float, t: np.ndarray) -> np.ndarray:
         return [de, (b_e * V_E - (b + b_e) * de - k * e) / m]
 
     inside = t >= t_entry
-    solution = solve_ivp(rhs, (t_entry, t[-1]), [0.0, V_E], t_eval=t[inside], rtol=1e-10, atol=1e-12, method="DOP853")
+    solution = solve_ivp(
+        rhs, (t_entry, t[-1]), [0.0, V_E], t_eval=t[inside], rtol=1e-10, atol=1e-12, method="DOP853"
+    )
     e = np.zeros_like(t)
     e[inside] = solution.y[0]
     return e
@@ -45,7 +47,10 @@ def ode_penetration(layer: Layer, b_e: float, t: np.ndarray) -> np.ndarray:
 @pytest.mark.parametrize(
     ("name", "layer"),
     [
-        ("paper exp-2 inner wall, K = 1000", Layer(radius=0.4, mass=16.8, damping=12.6, stiffness=1000.0)),
+        (
+            "paper exp-2 inner wall, K = 1000",
+            Layer(radius=0.4, mass=16.8, damping=12.6, stiffness=1000.0),
+        ),
         ("paper exp-2 outer wall", Layer(radius=0.6, mass=0.21, damping=0.8, stiffness=1.0)),
         ("paper exp-1 wall", Layer(radius=0.6, mass=10.0, damping=5.0, stiffness=10.0)),
     ],

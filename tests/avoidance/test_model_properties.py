@@ -27,16 +27,23 @@ positive = st.floats(0.0, 50.0, allow_nan=False)
 @st.composite
 def layered_params(draw, isotropic: bool = False, layering: str = "exclusive") -> ImpedanceParams:
     n_layers = draw(st.integers(1, 4))
-    radii = sorted(draw(st.lists(st.floats(0.1, 2.0), min_size=n_layers, max_size=n_layers, unique=True)), reverse=True)
+    radii = sorted(
+        draw(st.lists(st.floats(0.1, 2.0), min_size=n_layers, max_size=n_layers, unique=True)),
+        reverse=True,
+    )
     radii = [r for k, r in enumerate(radii) if k == 0 or radii[k - 1] - r > 1e-3]
     layers = []
     for r in radii:
+
         def axes():
             a = draw(positive)
             return (a, a) if isotropic else (a, draw(positive))
+
         layers.append(Layer(radius=r, mass=axes(), damping=axes(), stiffness=axes()))
     b_e = draw(st.floats(0.1, 20.0))
-    return ImpedanceParams(layers=tuple(layers), robot=RobotImpedance(damping=(b_e, b_e)), layering=layering)
+    return ImpedanceParams(
+        layers=tuple(layers), robot=RobotImpedance(damping=(b_e, b_e)), layering=layering
+    )
 
 
 points = st.lists(st.tuples(coordinate, coordinate), min_size=1, max_size=6)
@@ -63,7 +70,9 @@ def test_each_obstacle_lies_in_exactly_one_layer(params, obstacles):
             assert layer == -1 and not active.any()
         else:
             assert active.sum() == 1 and active[layer]
-            assert radii[layer + 1] < r <= radii[layer] or (r == 0.0 and layer == len(params.layers) - 1)
+            assert radii[layer + 1] < r <= radii[layer] or (
+                r == 0.0 and layer == len(params.layers) - 1
+            )
 
 
 @settings(max_examples=150, deadline=None)
@@ -112,7 +121,12 @@ def test_from_rest_the_correction_never_points_toward_the_obstacle(params, obsta
 
 
 @settings(max_examples=150, deadline=None)
-@given(layered_params(), points, st.tuples(velocity, velocity), st.lists(st.tuples(velocity, velocity), min_size=6, max_size=6))
+@given(
+    layered_params(),
+    points,
+    st.tuples(velocity, velocity),
+    st.lists(st.tuples(velocity, velocity), min_size=6, max_size=6),
+)
 def test_forces_add_over_obstacles(params, obstacles, v_robot, v_obstacles):
     obstacles = np.array(obstacles)
     v_obs = np.array(v_obstacles)[: len(obstacles)]
@@ -126,10 +140,16 @@ def test_forces_add_over_obstacles(params, obstacles, v_robot, v_obstacles):
 
 @settings(max_examples=150, deadline=None)
 @given(
-    layered_params(isotropic=True), points, st.tuples(velocity, velocity),
-    st.tuples(velocity, velocity), st.floats(-math.pi, math.pi), st.tuples(coordinate, coordinate),
+    layered_params(isotropic=True),
+    points,
+    st.tuples(velocity, velocity),
+    st.tuples(velocity, velocity),
+    st.floats(-math.pi, math.pi),
+    st.tuples(coordinate, coordinate),
 )
-def test_rotating_the_whole_scene_rotates_the_force(params, obstacles, v_robot, a_robot, angle, robot):
+def test_rotating_the_whole_scene_rotates_the_force(
+    params, obstacles, v_robot, a_robot, angle, robot
+):
     c, s = math.cos(angle), math.sin(angle)
     rot = np.array([[c, -s], [s, c]])
     offsets = np.array(obstacles)
@@ -139,7 +159,12 @@ def test_rotating_the_whole_scene_rotates_the_force(params, obstacles, v_robot, 
     obstacles = offsets.reshape(-1, 2) + np.array(robot)
     base = virtual_forces(params, robot, obstacles, v_robot, None, a_robot).total
     turned = virtual_forces(
-        params, rot @ np.array(robot), obstacles @ rot.T, rot @ np.array(v_robot), None, rot @ np.array(a_robot)
+        params,
+        rot @ np.array(robot),
+        obstacles @ rot.T,
+        rot @ np.array(v_robot),
+        None,
+        rot @ np.array(a_robot),
     ).total
     assert np.allclose(turned, rot @ base, atol=1e-7 * (1 + np.abs(base).max()))
 
@@ -149,7 +174,9 @@ def test_the_spring_force_points_toward_the_obstacle_and_the_correction_away():
     params = preset("paper-exp1")
     force = virtual_forces(params, (0.0, 0.0), [(0.5, 0.0)]).total
     assert np.isclose(force[0], 10.0 * (0.6 - 0.5)) and force[1] == 0.0
-    result = correct_velocity(params, CorrectionState.moving_at((0.3, 0.0)), (0.0, 0.0), [(0.5, 0.0)], (0.3, 0.0), 0.01)
+    result = correct_velocity(
+        params, CorrectionState.moving_at((0.3, 0.0)), (0.0, 0.0), [(0.5, 0.0)], (0.3, 0.0), 0.01
+    )
     assert result.velocity[0] < 0.3
 
 
@@ -163,7 +190,10 @@ def test_damping_resists_approach_and_in_the_papers_form_also_recession():
     from dataclasses import replace
 
     one_sided = replace(params, damping_mode="approach")
-    assert np.isclose(virtual_forces(one_sided, (0.0, 0.0), [(0.5, 0.0)], robot_velocity=(-0.2, 0.0)).total[0], spring)
+    assert np.isclose(
+        virtual_forces(one_sided, (0.0, 0.0), [(0.5, 0.0)], robot_velocity=(-0.2, 0.0)).total[0],
+        spring,
+    )
 
 
 def test_the_radial_rate_seen_by_the_damping_saturates():
@@ -182,7 +212,9 @@ def test_an_obstacle_at_the_robot_centre_gives_no_force_eq3():
 
 def test_the_commanded_speed_is_limited_keeping_its_direction():
     params = preset("paper-exp1")
-    result = correct_velocity(params, CorrectionState(), (0.0, 0.0), np.zeros((0, 2)), (3.0, 4.0), 0.01, speed_limit=0.5)
+    result = correct_velocity(
+        params, CorrectionState(), (0.0, 0.0), np.zeros((0, 2)), (3.0, 4.0), 0.01, speed_limit=0.5
+    )
     assert result.saturated
     assert np.allclose(result.velocity, (0.3, 0.4))
 
@@ -192,6 +224,8 @@ def test_inertia_keeps_the_velocity_continuous_when_a_wall_is_crossed():
     params = preset("paper-exp2")
     state = CorrectionState.moving_at((0.2, 0.0))
     before = correct_velocity(params, state, (0.0, 0.0), [(0.4 + 1e-4, 0.0)], (0.2, 0.0), 0.001)
-    after = correct_velocity(params, before.state, (0.0, 0.0), [(0.4 - 1e-4, 0.0)], (0.2, 0.0), 0.001)
+    after = correct_velocity(
+        params, before.state, (0.0, 0.0), [(0.4 - 1e-4, 0.0)], (0.2, 0.0), 0.001
+    )
     assert abs(after.velocity[0] - before.velocity[0]) < 0.01
     assert np.all(np.isfinite(after.force)) and abs(after.force[0]) < 5.0

@@ -34,7 +34,9 @@ def test_parameters_round_trip_through_their_file_structure(tmp_path):
 
 
 def test_scalars_mean_the_same_value_on_both_axes():
-    params = params_from_dict({"layers": [{"radius": 0.5, "stiffness": 3.0}], "robot": {"damping": 1.5}})
+    params = params_from_dict(
+        {"layers": [{"radius": 0.5, "stiffness": 3.0}], "robot": {"damping": 1.5}}
+    )
     assert params.layers[0].stiffness == (3.0, 3.0) and params.robot.damping == (1.5, 1.5)
 
 
@@ -52,9 +54,15 @@ def write(tmp_path, text: str):
         ("[[layers]]\nradius = 0.6\nmass = [1.0, 2.0, 3.0]\n", "Layer.mass must have 2 elements"),
         ("[[layers]]\nstiffness = 1.0\n", "layers[0]: missing field 'radius'"),
         ("[[layers]]\nradius = 0.6\nspring = 1.0\n", "unknown field(s) ['spring']"),
-        ("[robot]\ndamping = 0.0\n[[layers]]\nradius = 0.6\n", "RobotImpedance.damping must be > 0"),
+        (
+            "[robot]\ndamping = 0.0\n[[layers]]\nradius = 0.6\n",
+            "RobotImpedance.damping must be > 0",
+        ),
         ("layers = []\n", "'layers' must be a non-empty array"),
-        ("layering = \"nested\"\n[[layers]]\nradius = 0.6\n", "layering must be 'exclusive' or 'cumulative'"),
+        (
+            'layering = "nested"\n[[layers]]\nradius = 0.6\n',
+            "layering must be 'exclusive' or 'cumulative'",
+        ),
         ("[[layers]\nradius = 0.6\n", "not valid TOML"),
     ],
 )

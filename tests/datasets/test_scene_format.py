@@ -75,18 +75,36 @@ def test_the_same_structure_as_json_gives_the_same_scene(scene_path, tmp_path):
     ("text", "expected"),
     [
         ("duration = 3.0\n", "missing field(s) ['robot']"),
-        ("[robot]\nmode = \"goal\"\n", "mode 'goal' needs field 'goal'"),
-        ("[robot]\nmode = \"constant\"\n", "mode 'constant' needs field 'velocity'"),
-        ("[robot]\nmode = \"walk\"\n", "field 'mode' must be 'goal' or 'constant'"),
+        ('[robot]\nmode = "goal"\n', "mode 'goal' needs field 'goal'"),
+        ('[robot]\nmode = "constant"\n', "mode 'constant' needs field 'velocity'"),
+        ('[robot]\nmode = "walk"\n', "field 'mode' must be 'goal' or 'constant'"),
         ("[robot]\ngoal = [1.0]\n", "field 'goal' must be a list of 2 numbers"),
         ("[robot]\ngoal = [1, 0]\nradius = -0.1\n", "field 'radius' must be > 0"),
-        ("[robot]\ngoal = [1, 0]\n[[obstacles]]\nkind = \"cone\"\n", "obstacles[0]: field 'kind' must be one of"),
-        ("[robot]\ngoal = [1, 0]\n[[obstacles]]\nkind = \"circle\"\ncenter = [1, 1]\n", "obstacles[0]: missing field(s) ['radius']"),
-        ("[robot]\ngoal = [1, 0]\n[[obstacles]]\nkind = \"box\"\ncenter = [1, 1]\nsize = [0, 1]\n", "field 'size' must be two lengths > 0"),
-        ("[robot]\ngoal = [1, 0]\n[[obstacles]]\nkind = \"point\"\nposition = [1, 1]\ncolour = 1\n", "unknown field(s) ['colour']"),
-        ("[robot]\ngoal = [1, 0]\n[[obstacles]]\nkind = \"mesh\"\npath = \"chair.dae\"\n", "must be a .ply, .obj or .stl file"),
+        (
+            '[robot]\ngoal = [1, 0]\n[[obstacles]]\nkind = "cone"\n',
+            "obstacles[0]: field 'kind' must be one of",
+        ),
+        (
+            '[robot]\ngoal = [1, 0]\n[[obstacles]]\nkind = "circle"\ncenter = [1, 1]\n',
+            "obstacles[0]: missing field(s) ['radius']",
+        ),
+        (
+            '[robot]\ngoal = [1, 0]\n[[obstacles]]\nkind = "box"\ncenter = [1, 1]\nsize = [0, 1]\n',
+            "field 'size' must be two lengths > 0",
+        ),
+        (
+            '[robot]\ngoal = [1, 0]\n[[obstacles]]\nkind = "point"\nposition = [1, 1]\ncolour = 1\n',
+            "unknown field(s) ['colour']",
+        ),
+        (
+            '[robot]\ngoal = [1, 0]\n[[obstacles]]\nkind = "mesh"\npath = "chair.dae"\n',
+            "must be a .ply, .obj or .stl file",
+        ),
         ("robot = [\n", "not valid TOML"),
-        ("dt = 2.0\nduration = 1.0\n[robot]\ngoal = [1, 0]\n", "'dt' (2.0) must not exceed 'duration'"),
+        (
+            "dt = 2.0\nduration = 1.0\n[robot]\ngoal = [1, 0]\n",
+            "'dt' (2.0) must not exceed 'duration'",
+        ),
     ],
 )
 def test_bad_scene_files_get_errors_naming_the_file_and_field(tmp_path, text, expected):
@@ -100,8 +118,8 @@ def test_bad_scene_files_get_errors_naming_the_file_and_field(tmp_path, text, ex
 
 def test_a_missing_mesh_file_is_named(tmp_path):
     path = tmp_path / "s.toml"
-    path.write_text("[robot]\ngoal = [1, 0]\n[[obstacles]]\nkind = \"mesh\"\npath = \"gone.ply\"\n")
-    with pytest.raises(FileNotFoundError, match="gone.ply"):
+    path.write_text('[robot]\ngoal = [1, 0]\n[[obstacles]]\nkind = "mesh"\npath = "gone.ply"\n')
+    with pytest.raises(FileNotFoundError, match=r"gone\.ply"):
         load_scene(path)
 
 
@@ -137,8 +155,14 @@ def test_mesh_nearest_point_is_the_nearest_point_of_its_footprint(scene_path):
     nearest = nearest_point_xy(mesh, probe)
     # brute force over the footprint's edges
     best = min(
-        (a + np.clip(np.dot(probe - a, b - a) / np.dot(b - a, b - a), 0, 1) * (b - a)
-         for a, b in [(corners[0], corners[1]), (corners[1], corners[2]), (corners[2], corners[0])]),
+        (
+            a + np.clip(np.dot(probe - a, b - a) / np.dot(b - a, b - a), 0, 1) * (b - a)
+            for a, b in [
+                (corners[0], corners[1]),
+                (corners[1], corners[2]),
+                (corners[2], corners[0]),
+            ]
+        ),
         key=lambda q: np.hypot(*(q - probe)),
     )
     assert np.hypot(*(nearest - best)) < 1e-4

@@ -21,7 +21,9 @@ def register(sub: Any) -> None:
     )
     parser.add_argument("experiment", choices=("exp1", "exp2", "be-sweep"))
     parser.add_argument("--out", required=True, type=Path, help="output folder")
-    parser.add_argument("--be", type=float, help="robot damping B_e [N s/m] (default: the preset's)")
+    parser.add_argument(
+        "--be", type=float, help="robot damping B_e [N s/m] (default: the preset's)"
+    )
     parser.add_argument("--robot", choices=("pointmass", "diffdrive"), default="pointmass")
     parser.add_argument(
         "--values", default="0.5,1,1.5,2,3,4,6", help="be-sweep: comma-separated B_e values"
@@ -51,12 +53,18 @@ def run(args: argparse.Namespace) -> int:
     scene, params, result = experiment(args.experiment, args.be, args.robot)
     write_outputs(result, args.out)
     label = f"paper {args.experiment} (B_e = {params.robot.damping[0]} N s/m, {args.robot})"
-    plot_paths(scene, params, result.trajectory, args.out / "fig3_path.png", title=f"Fig. 3 like: {label}")
-    plot_time_series(result.trajectory, args.out / "fig4_timeseries.png", title=f"Fig. 4 like: {label}")
+    plot_paths(
+        scene, params, result.trajectory, args.out / "fig3_path.png", title=f"Fig. 3 like: {label}"
+    )
+    plot_time_series(
+        result.trajectory, args.out / "fig4_timeseries.png", title=f"Fig. 4 like: {label}"
+    )
     print(json.dumps(result.summary, indent=2))
     ok = True
     for claim in claims(args.experiment, result):
         print(f"[{'holds' if claim.holds else 'FAILS'}] {claim.text}: {claim.detail}")
         ok = ok and claim.holds
-    print(f"wrote {args.out}/{{trajectory.csv,summary.json,params.json,fig3_path.png,fig4_timeseries.png}}")
+    print(
+        f"wrote {args.out}/{{trajectory.csv,summary.json,params.json,fig3_path.png,fig4_timeseries.png}}"
+    )
     return 0 if ok else 1

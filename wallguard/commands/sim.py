@@ -17,21 +17,32 @@ def register(sub: Any) -> None:
             "Writes trajectory.csv, summary.json and params.json to --out."
         ),
     )
-    parser.add_argument("scene", help="scene file, or the name of a shipped scene (e.g. paper_exp1)")
+    parser.add_argument(
+        "scene", help="scene file, or the name of a shipped scene (e.g. paper_exp1)"
+    )
     parser.add_argument("--out", required=True, type=Path, help="output folder")
     add_model_arguments(parser)
     parser.add_argument(
-        "--robot", choices=("pointmass", "diffdrive"), default="pointmass",
+        "--robot",
+        choices=("pointmass", "diffdrive"),
+        default="pointmass",
         help="the paper's point mass (default), or a differential drive tracked with eqs. 11-13",
     )
-    parser.add_argument("--plots", action="store_true", help="also write path.png and timeseries.png")
+    parser.add_argument(
+        "--plots", action="store_true", help="also write path.png and timeseries.png"
+    )
     parser.set_defaults(handler=run)
 
 
 def add_model_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--params", help="parameter preset (paper-exp1, paper-exp2) or TOML file; default: the scene's")
+    parser.add_argument(
+        "--params",
+        help="parameter preset (paper-exp1, paper-exp2) or TOML file; default: the scene's",
+    )
     parser.add_argument("--be", type=float, help="override the robot damping B_e [N s/m]")
-    parser.add_argument("--layering", choices=("exclusive", "cumulative"), help="override the layering")
+    parser.add_argument(
+        "--layering", choices=("exclusive", "cumulative"), help="override the layering"
+    )
     parser.add_argument("--damping", choices=("both", "approach"), help="override the damping mode")
 
 
