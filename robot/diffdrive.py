@@ -1,0 +1,174 @@
+"""A kinematic differential-drive robot with wheel speed and acceleration limits.
+
+The plant behind ``wallguard sim --robot diffdrive``: two wheels ``wheel_base`` apart,
+commanded wheel speeds saturated (both scaled together, see :mod:`robot.limits`) and
+rate-limited, and the pose integrated along the exact arc of each step.
+
+Conventions: world frame x, y on the floor; theta counter-clockwise from the world x
+axis, radians; forward speed v = (v_R + v_L) / 2, yaw rate omega = (v_R - v_L) / wheel_base.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from interfaces.state import RobotState
+from robot.errors import ParameterError
+from robot.limits import limit_wheel_accel, saturate_wheels
+
+
+def wrap_angle(angle: float) -> float:
+    """The angle in radians wrapped to [-pi, pi)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@dataclass(frozen=True, slots=True)
+class DiffDriveParams:
+    """Geometry and limits of a differential drive.
+
+    Attributes:
+        wheel_base: distance between the wheel contact points, metres (Create 2: 0.235).
+        max_wheel_speed: largest wheel speed magnitude, m/s (Create 2: 0.5).
+        max_wheel_accel: largest wheel acceleration magnitude, m/s^2 (``math.inf``: none).
+    """
+
+    wheel_base: float = 0.235
+    max_wheel_speed: float = 0.5
+    max_wheel_accel: float = 1.0
+
+    def __post_init__(self) -> None:
+        _check_positive("DiffDriveParams", "wheel_base", self.wheel_base)
+        _check_positive("DiffDriveParams", "max_wheel_speed", self.max_wheel_speed)
+        _check_positive("DiffDriveParams", "max_wheel_accel", self.max_wheel_accel, allow_inf=True)
+
+
+def _check_positive(owner: str, name: str, value: float, *, allow_inf: bool = False) -> None:
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0
+    ok = ok and (math.isfinite(value) or (allow_inf and value == math.inf))
+    if not ok:
+        rule = "a number > 0 (inf allowed)" if allow_inf else "a finite number > 0"
+        message = f"{owner}.{name} must be {rule}, got {value!r}"
+        raise ParameterError(message)
+
+
+@dataclass(frozen=True, slots=True)
+class DiffDriveState:
+    """Pose and wheel speeds of a differential drive.
+
+    Attributes:
+        t: seconds since the robot was created or reset.
+        x, y: metres, world frame.
+        theta: radians in [-pi, pi), counter-clockwise from the world x axis.
+        v_left, v_right: wheel speeds, m/s (positive forward).
+    """
+
+    t: float
+    x: float
+    y: float
+    theta: float
+    v_left: float = 0.0
+    v_right: float = 0.0
+
+    @property
+    def pose(self) -> tuple[float, float, float]:
+        """(x, y, theta): metres, metres, radians."""
+        return (self.x, self.y, self.theta)
+
+    @property
+    def speed(self) -> float:
+        """Forward speed of the axle centre, m/s: (v_R + v_L) / 2."""
+        return 0.5 * (self.v_left + self.v_right)
+
+    def omega(self, wheel_base: float) -> float:
+        """Yaw rate, rad/s: (v_R - v_L) / wheel_base."""
+        return (self.v_right - self.v_left) / wheel_base
+
+    def to_robot_state(self, wheel_base: float) -> RobotState:
+        """The shared :class:`interfaces.RobotState` (world-frame velocity of the centre)."""
+        v = self.speed
+        return RobotState(
+            t=self.t,
+            x=self.x,
+            y=self.y,
+            theta=self.theta,
+            vx=v * math.cos(self.theta),
+            vy=v * math.sin(self.theta),
+            omega=self.omega(wheel_base),
+        )
+
+
+def integrate_arc(
+    pose: tuple[float, float, float], v: float, omega: float, dt: float
+) -> tuple[float, float, float]:
+    """The pose after moving at constant forward speed ``v`` and yaw rate ``omega`` for ``dt``.
+
+    Exact for constant (v, omega): a straight segment or an arc of radius v / omega.
+    """
+    x, y, theta = pose
+    dtheta = omega * dt
+    if abs(dtheta) < 1e-9:
+        # straight (second-order in dtheta is below float resolution here)
+        mid = theta + 0.5 * dtheta
+        return (x + v * dt * math.cos(mid), y + v * dt * math.sin(mid), wrap_angle(theta + dtheta))
+    radius = v / omega
+    x_new = x + radius * (math.sin(theta + dtheta) - math.sin(theta))
+    y_new = y - radius * (math.cos(theta + dtheta) - math.cos(theta))
+    return (x_new, y_new, wrap_angle(theta + dtheta))
+
+
+class DiffDriveRobot:
+    """A simulated differential drive: commanded wheel speeds in, pose out.
+
+    Each :meth:`step` saturates the command (both wheels scaled together), moves the
+    wheel speeds toward it within the acceleration limit, and integrates the pose with
+    the mean of the wheel speeds at the start and the end of the step.
+    """
+
+    def __init__(
+        self,
+        params: DiffDriveParams | None = None,
+        pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    ) -> None:
+        self.params = params if params is not None else DiffDriveParams()
+        self._state = DiffDriveState(0.0, 0.0, 0.0, 0.0)
+        self.reset(pose)
+
+    @property
+    def state(self) -> DiffDriveState:
+        """The current pose and wheel speeds."""
+        return self._state
+
+    def reset(self, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
+        """Put the robot at ``pose`` (x, y, theta) at rest, time zero."""
+        x, y, theta = (float(v) for v in pose)
+        if not all(math.isfinite(v) for v in (x, y, theta)):
+            message = f"DiffDriveRobot.reset: pose must be finite, got {pose!r}"
+            raise ParameterError(message)
+        self._state = DiffDriveState(0.0, x, y, wrap_angle(theta))
+
+    def step(self, v_left_cmd: float, v_right_cmd: float, dt: float) -> DiffDriveState:
+        """Advance ``dt`` seconds with the commanded wheel speeds (m/s); the new state."""
+        if not (math.isfinite(dt) and dt > 0):
+            message = f"DiffDriveRobot.step: dt must be a finite number > 0, got {dt!r}"
+            raise ParameterError(message)
+        if not (math.isfinite(v_left_cmd) and math.isfinite(v_right_cmd)):
+            message = (
+                f"DiffDriveRobot.step: wheel commands must be finite, "
+                f"got v_left={v_left_cmd!r}, v_right={v_right_cmd!r}"
+            )
+            raise ParameterError(message)
+        p = self.params
+        s = self._state
+        command = saturate_wheels(v_left_cmd, v_right_cmd, p.max_wheel_speed)
+        v_left, v_right = limit_wheel_accel((s.v_left, s.v_right), command, p.max_wheel_accel, dt)
+        mean_left = 0.5 * (s.v_left + v_left)
+        mean_right = 0.5 * (s.v_right + v_right)
+        v = 0.5 * (mean_left + mean_right)
+        omega = (mean_right - mean_left) / p.wheel_base
+        x, y, theta = integrate_arc(s.pose, v, omega, dt)
+        self._state = DiffDriveState(s.t + dt, x, y, theta, v_left, v_right)
+        return self._state
+
+
+__all__ = ["DiffDriveParams", "DiffDriveRobot", "DiffDriveState", "integrate_arc", "wrap_angle"]
