@@ -9,7 +9,7 @@ latencies that matter for a robot that must stop in time:
   old when it reacts);
 * ``arrival_to_command``: arrival -> command written to the robot (adds the tracker and
   the serial write);
-* one duration per perception stage (``deproject``, ``ground``, ``voxel``, ``cluster``,
+* one duration per perception stage (``ground``, ``deproject``, ``voxel``, ``cluster``,
   ``track``), the model (``force``) and the command (``command``).
 
 Stage timestamps are the perception's own per-stage durations accumulated from the
@@ -19,6 +19,7 @@ agree (the remainder, if any, is perception's overhead between stages).
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -27,9 +28,10 @@ import numpy as np
 import numpy.typing as npt
 
 from interfaces.errors import ValidationError
+from perception.pipeline import STAGES as PIPELINE_STAGES
 
 #: The perception stages, in pipeline order (``perception.Pipeline`` timings keys).
-STAGES: tuple[str, ...] = ("deproject", "ground", "voxel", "cluster", "track")
+STAGES: tuple[str, ...] = tuple(PIPELINE_STAGES)
 
 #: Durations derived from a :class:`FrameTimes`, milliseconds (``latency.csv`` columns).
 DURATIONS: tuple[str, ...] = (
@@ -84,8 +86,10 @@ class FrameTimes:
             self.force,
             self.command,
         )
-        if any(b < a - 1e-9 for a, b in zip(order, order[1:])):
-            message = f"FrameTimes of frame {self.frame}: timestamps must not decrease, got {order!r}"
+        if any(b < a - 1e-9 for a, b in itertools.pairwise(order)):
+            message = (
+                f"FrameTimes of frame {self.frame}: timestamps must not decrease, got {order!r}"
+            )
             raise ValidationError(message)
 
     @classmethod
@@ -111,7 +115,9 @@ class FrameTimes:
         for name in STAGES:
             duration = float(timings.get(name, 0.0))
             if not (math.isfinite(duration) and duration >= 0.0):
-                message = f"perception timing {name!r} must be a finite number >= 0 s, got {duration!r}"
+                message = (
+                    f"perception timing {name!r} must be a finite number >= 0 s, got {duration!r}"
+                )
                 raise ValidationError(message)
             t = min(t + duration, perception_end)
             stamps.append(t)

@@ -79,16 +79,19 @@ class Perceived:
         obstacles: tracked obstacles, robot base frame (``Obstacle.nearest`` is X_o).
         velocities_world: (P, 2) m/s, the obstacles' velocities in the odometry frame.
         timings: seconds per perception stage (keys of :data:`wallguard.latency.STAGES`).
-        points_base: (N, 3) float metres, robot base frame, the points perception kept
-            above the floor (None when the perceiver has none, e.g. the oracle).
-        raw: the perceiver's own result object (for loggers), or None.
+        raw: the perceiver's own result (``perception.PerceptionResult``), or None.
     """
 
     obstacles: tuple[Obstacle, ...]
     velocities_world: FloatArray
     timings: Mapping[str, float] = field(default_factory=dict)
-    points_base: FloatArray | None = None
     raw: Any = None
+
+    @property
+    def points_base(self) -> FloatArray | None:
+        """(N, 3) float metres, robot base frame: the frame's valid points (computed on
+        first access by perception), or None when the perceiver has none (the oracle)."""
+        return getattr(self.raw, "points_base", None) if self.raw is not None else None
 
 
 class RobotBackend(Protocol):
@@ -159,7 +162,9 @@ class LoopParams:
                 message = f"LoopParams.{name} must be a finite number > 0, got {value!r}"
                 raise ValidationError(message)
         if not (isinstance(self.resume_frames, int) and self.resume_frames >= 1):
-            message = f"LoopParams.resume_frames must be an integer >= 1, got {self.resume_frames!r}"
+            message = (
+                f"LoopParams.resume_frames must be an integer >= 1, got {self.resume_frames!r}"
+            )
             raise ValidationError(message)
 
 
@@ -271,8 +276,10 @@ class Loop:
         self.operator = operator
         self.robot = robot
         self.settings = settings if settings is not None else LoopParams()
-        tracker_params = tracker if tracker is not None else TrackerParams(
-            max_wheel_speed=max(self.settings.speed_limit, 0.05)
+        tracker_params = (
+            tracker
+            if tracker is not None
+            else TrackerParams(max_wheel_speed=max(self.settings.speed_limit, 0.05))
         )
         self.tracker = Tracker(tracker_params)
         self.controller = ImpedanceController(params, speed_limit=self.settings.speed_limit)
@@ -336,11 +343,15 @@ class Loop:
             dt = min(dt, self.settings.max_step)
         self.previous_timestamp = frame.timestamp
 
-        nearest_base = np.array([o.nearest for o in perceived.obstacles], dtype=np.float64).reshape(-1, 2)
+        nearest_base = np.array([o.nearest for o in perceived.obstacles], dtype=np.float64).reshape(
+            -1, 2
+        )
         obstacles_world = base_to_world(pose, nearest_base)
         velocities_world = np.asarray(perceived.velocities_world, dtype=np.float64).reshape(-1, 2)
         position = np.array(pose[:2], dtype=np.float64)
-        nominal = np.asarray(self.operator.nominal(frame.timestamp, pose), dtype=np.float64).reshape(2)
+        nominal = np.asarray(
+            self.operator.nominal(frame.timestamp, pose), dtype=np.float64
+        ).reshape(2)
         result = self.controller.step(
             position, obstacles_world, nominal, dt, obstacle_velocities=velocities_world
         )

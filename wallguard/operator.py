@@ -75,7 +75,9 @@ class GoalOperator:
             message = f"GoalOperator.speed must be a finite number >= 0 m/s, got {self.speed!r}"
             raise ValidationError(message)
         if not (math.isfinite(self.tolerance) and self.tolerance > 0.0):
-            message = f"GoalOperator.tolerance must be a finite number > 0 m, got {self.tolerance!r}"
+            message = (
+                f"GoalOperator.tolerance must be a finite number > 0 m, got {self.tolerance!r}"
+            )
             raise ValidationError(message)
 
     def nominal(self, t: float, pose: Pose) -> FloatArray:
@@ -334,7 +336,9 @@ def _numbers(spec: str, body: str, counts: tuple[int, ...]) -> list[float]:
         counts = ()
     if len(values) not in counts or not all(math.isfinite(v) for v in values):
         expected = " or ".join(str(c) for c in counts) if counts else "numbers"
-        message = f"--nominal {spec!r}: expected {expected} comma-separated finite numbers after ':'"
+        message = (
+            f"--nominal {spec!r}: expected {expected} comma-separated finite numbers after ':'"
+        )
         raise OperatorError(message)
     return values
 
@@ -350,7 +354,9 @@ def scene_operator(scene: Scene) -> Operator:
     return GoalOperator(r.goal, r.speed, r.goal_tolerance)
 
 
-def operator_from_spec(spec: str, scene: Scene | None = None, default_speed: float = 0.2) -> Operator:
+def operator_from_spec(
+    spec: str, scene: Scene | None = None, default_speed: float = 0.2
+) -> Operator:
     """Build an operator from a ``--nominal`` specification (see :data:`SPEC_HELP`)."""
     kind, _, body = spec.partition(":")
     kind = kind.strip().lower()
@@ -368,7 +374,9 @@ def operator_from_spec(spec: str, scene: Scene | None = None, default_speed: flo
         return KeyboardOperator()
     if kind == "scene":
         if scene is None:
-            message = "--nominal scene needs a scene (synthetic:SCENE sensor or a rendered sequence)"
+            message = (
+                "--nominal scene needs a scene (synthetic:SCENE sensor or a rendered sequence)"
+            )
             raise OperatorError(message)
         return scene_operator(scene)
     message = f"--nominal {spec!r}: unknown kind {kind!r}; expected {SPEC_HELP}"

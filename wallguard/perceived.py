@@ -1,0 +1,257 @@
+"""Perception as the loop and the simulator use it.
+
+* :class:`PipelinePerceiver`: ``perception.Pipeline`` with the robot's odometry fed in as
+  ego-motion, so tracked velocities are over the ground; they are rotated into the
+  odometry frame the impedance model works in.
+* :class:`OraclePerceiver`: the scene's exact obstacles (the test oracle and
+  ``--perception oracle``): each obstacle's footprint point nearest the robot centre.
+* :func:`depth_obstacle_source`: an obstacle source for ``wallguard.sim.simulate``
+  (``obstacles=``) that renders the depth camera at the simulated robot's pose, runs
+  perception on it, and returns the tracked obstacles' nearest points in the world frame
+  (``wallguard sim SCENE --perception depth``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from datasets.geometry import nearest_point_xy
+from interfaces.frames import Frame
+from interfaces.obstacle import Obstacle
+from interfaces.scene import BoxObstacle, CircleObstacle, MeshObstacle, PointObstacle, Scene
+from interfaces.sensor import SensorDescription
+from wallguard.loop import Perceived, base_to_world, rotate_to_world, world_to_base
+
+FloatArray = npt.NDArray[np.float64]
+Pose = tuple[float, float, float]
+
+
+def relative_motion(previous: Pose, current: Pose) -> tuple[float, float, float]:
+    """(dx, dy, dtheta): the pose ``current`` expressed in the base frame at ``previous``."""
+    dx, dy = current[0] - previous[0], current[1] - previous[1]
+    c, s = math.cos(previous[2]), math.sin(previous[2])
+    dtheta = (current[2] - previous[2] + math.pi) % (2.0 * math.pi) - math.pi
+    return (c * dx + s * dy, -s * dx + c * dy, dtheta)
+
+
+class PipelinePerceiver:
+    """``perception.Pipeline`` in the loop (see the module docstring).
+
+    Args:
+        pipeline: a ``perception.Pipeline`` for the source's sensor.
+    """
+
+    def __init__(self, pipeline: Any) -> None:
+        self.pipeline = pipeline
+        self._previous_pose: Pose | None = None
+
+    @classmethod
+    def for_sensor(cls, sensor: SensorDescription, params: Any = None) -> PipelinePerceiver:
+        from perception.pipeline import Pipeline
+
+        return cls(Pipeline(sensor, params))
+
+    def reset(self) -> None:
+        self.pipeline.reset()
+        self._previous_pose = None
+
+    def perceive(self, frame: Frame, pose: Pose) -> Perceived:
+        motion = None if self._previous_pose is None else relative_motion(self._previous_pose, pose)
+        result = self.pipeline.process(frame, base_motion=motion)
+        self._previous_pose = pose
+        obstacles = tuple(result.obstacles)
+        velocities_base = np.array([o.velocity for o in obstacles], dtype=np.float64).reshape(-1, 2)
+        return Perceived(
+            obstacles=obstacles,
+            velocities_world=rotate_to_world(pose[2], velocities_base),
+            timings=dict(result.timings),
+            raw=result,
+        )
+
+
+def _primitive_geometry(
+    obstacle: Any,
+) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """(centroid x, y, z) and axis-aligned (dx, dy, dz) of a scene obstacle, world frame, t = 0."""
+    h = float(getattr(obstacle, "height", 0.0))
+    if isinstance(obstacle, CircleObstacle):
+        (x, y), r = obstacle.center, obstacle.radius
+        return (x, y, h / 2), (2 * r, 2 * r, h)
+    if isinstance(obstacle, PointObstacle):
+        x, y = obstacle.position
+        return (x, y, h / 2), (0.0, 0.0, h)
+    if isinstance(obstacle, BoxObstacle):
+        (x, y), (sx, sy) = obstacle.center, obstacle.size
+        c, s = abs(math.cos(obstacle.yaw)), abs(math.sin(obstacle.yaw))
+        return (x, y, h / 2), (c * sx + s * sy, s * sx + c * sy, h)
+    if isinstance(obstacle, MeshObstacle):
+        from datasets.geometry import placed_mesh
+
+        vertices, _ = placed_mesh(obstacle, 0.0)
+        lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+        centre = (lo + hi) / 2
+        size = hi - lo
+        return (float(centre[0]), float(centre[1]), float(centre[2])), (
+            float(size[0]),
+            float(size[1]),
+            float(size[2]),
+        )
+    message = f"unknown scene obstacle type {type(obstacle).__name__}"
+    raise TypeError(message)
+
+
+class OraclePerceiver:
+    """The scene's exact obstacles, as a perfect sensor would report them.
+
+    Each obstacle's nearest footprint point to the robot centre at the frame's time
+    (``datasets.geometry.nearest_point_xy``), seen from ``true_pose()`` (where the robot
+    really is) and expressed in the base frame; ids are the scene's obstacle indices.
+    Obstacles farther than ``max_range`` metres are left out (the model ignores them
+    anyway beyond its outermost wall).
+    """
+
+    def __init__(
+        self,
+        scene: Scene,
+        true_pose: Callable[[], Pose] | None = None,
+        *,
+        max_range: float = math.inf,
+        time_offset: float = 0.0,
+    ) -> None:
+        self.scene = scene
+        self.true_pose = true_pose
+        self.max_range = max_range
+        self.time_offset = time_offset
+        self._geometry = [_primitive_geometry(o) for o in scene.obstacles]
+        self._velocities = np.array(
+            [o.velocity for o in scene.obstacles], dtype=np.float64
+        ).reshape(-1, 2)
+
+    def obstacles_at(self, t: float, pose: Pose) -> tuple[tuple[Obstacle, ...], FloatArray]:
+        """Base-frame obstacles seen from ``pose`` at scene time ``t``, and their world velocities."""
+        centre = np.array(pose[:2], dtype=np.float64)
+        out: list[Obstacle] = []
+        velocities: list[FloatArray] = []
+        for k, obstacle in enumerate(self.scene.obstacles):
+            nearest_world = nearest_point_xy(obstacle, centre, t)
+            if float(np.hypot(*(nearest_world - centre))) > self.max_range:
+                continue
+            nearest = world_to_base(pose, nearest_world)[0]
+            (cx, cy, cz), extent = self._geometry[k]
+            vx, vy = self._velocities[k]
+            centroid_world = np.array([cx + vx * t, cy + vy * t])
+            centroid = world_to_base(pose, centroid_world)[0]
+            velocity_base = rotate_to_world(-pose[2], self._velocities[k])[0]
+            out.append(
+                Obstacle(
+                    id=k,
+                    nearest=(float(nearest[0]), float(nearest[1])),
+                    centroid=(float(centroid[0]), float(centroid[1]), float(cz)),
+                    extent=extent,
+                    height=float(getattr(obstacle, "height", 0.0)),
+                    n_points=0,
+                    velocity=(float(velocity_base[0]), float(velocity_base[1])),
+                )
+            )
+            velocities.append(self._velocities[k])
+        return tuple(out), np.array(velocities, dtype=np.float64).reshape(-1, 2)
+
+    def perceive(self, frame: Frame, pose: Pose) -> Perceived:
+        seen_from = self.true_pose() if self.true_pose is not None else pose
+        obstacles, velocities = self.obstacles_at(frame.timestamp - self.time_offset, seen_from)
+        return Perceived(obstacles=obstacles, velocities_world=velocities, timings={})
+
+
+@dataclass(slots=True)
+class DepthSourceLog:
+    """What :func:`depth_obstacle_source` saw, one entry per call (for summaries and tests).
+
+    Attributes:
+        t: simulation times, seconds.
+        poses: robot poses (x, y, theta).
+        obstacles: the tracked obstacles of each call, robot base frame.
+        timings: perception stage timings of each call, seconds.
+        render_s: seconds spent rendering each frame.
+    """
+
+    t: list[float] = field(default_factory=list)
+    poses: list[Pose] = field(default_factory=list)
+    obstacles: list[tuple[Obstacle, ...]] = field(default_factory=list)
+    timings: list[dict[str, float]] = field(default_factory=list)
+    render_s: list[float] = field(default_factory=list)
+
+
+class DepthObstacleSource:
+    """Obstacle source for ``wallguard.sim.simulate``: the rendered camera, perceived.
+
+    Call it as ``source(t, (x, y, theta))``; it returns ``(positions (P, 2), velocities
+    (P, 2))``, world frame, metres and m/s: the tracked obstacles' nearest points and
+    velocities rotated by the robot heading and moved to the robot position.
+    """
+
+    def __init__(self, renderer: Any, perceiver: PipelinePerceiver) -> None:
+        self.renderer = renderer
+        self.perceiver = perceiver
+        self.log = DepthSourceLog()
+        self._index = 0
+
+    def __call__(self, t: float, pose: Pose) -> tuple[FloatArray, FloatArray]:
+        import time
+
+        pose = (float(pose[0]), float(pose[1]), float(pose[2]))
+        started = time.perf_counter()
+        frame = self.renderer.frame(pose, t, index=self._index)
+        rendered = time.perf_counter()
+        self._index += 1
+        perceived = self.perceiver.perceive(frame, pose)
+        nearest = np.array([o.nearest for o in perceived.obstacles], dtype=np.float64).reshape(
+            -1, 2
+        )
+        self.log.t.append(float(t))
+        self.log.poses.append(pose)
+        self.log.obstacles.append(perceived.obstacles)
+        self.log.timings.append(dict(perceived.timings))
+        self.log.render_s.append(rendered - started)
+        return base_to_world(pose, nearest), perceived.velocities_world
+
+
+def depth_obstacle_source(
+    scene: Scene,
+    sensor: str | SensorDescription = "realsense-d435",
+    perception_params: Any = None,
+    *,
+    width: int | None = None,
+    height: int | None = None,
+    noise: bool = True,
+    seed: int = 0,
+) -> DepthObstacleSource:
+    """An obstacle source that renders ``sensor`` at the robot's pose and perceives it.
+
+    Args:
+        scene: the world rendered (its obstacles, floor and walls).
+        sensor: a sensor preset name or file (``datasets/sensors``), or a description.
+        perception_params: ``perception.PerceptionParams`` (default: its defaults).
+        width, height: render at this resolution (intrinsics scaled), e.g. 320 x 240.
+        noise: apply the preset's noise model (seeded by ``seed``).
+    """
+    from wallguard.sources import SceneRenderer
+
+    renderer = SceneRenderer(scene, sensor, width=width, height=height, noise=noise, seed=seed)
+    perceiver = PipelinePerceiver.for_sensor(renderer.sensor, perception_params)
+    return DepthObstacleSource(renderer, perceiver)
+
+
+__all__ = [
+    "DepthObstacleSource",
+    "DepthSourceLog",
+    "OraclePerceiver",
+    "PipelinePerceiver",
+    "depth_obstacle_source",
+    "relative_motion",
+]

@@ -1,0 +1,445 @@
+"""Frame sources of the loop.
+
+Live sources (:class:`wallguard.loop.LiveSource`: ``next_frame(timeout)`` waits at most
+``timeout`` seconds of the run's clock and returns ``(frame, arrival)`` or None):
+
+* :class:`SyntheticSource`: a scene rendered at the robot's pose at a fixed frame rate
+  (``synthetic:SCENE``; on a virtual clock for simulation); a stall can be injected;
+* :class:`ReplaySource`: a recording read by ``datasets`` and released at its own pace
+  (``bag:FILE``, ``seq:DIR``);
+* :class:`RealSenseSource`: an Intel RealSense camera, or a RealSense ``.bag`` played back
+  in real time, through ``pyrealsense2`` (``realsense[:SERIAL|:FILE.bag]``).
+
+Renderers (``frame(pose, t, index) -> Frame``) used by the synthetic source:
+
+* :class:`SceneRenderer`: ``datasets.render``'s depth camera at a robot pose;
+* :class:`TickFrames`: no image at all, only a timestamped empty frame (for the oracle
+  perceiver, which reads the scene itself).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import queue
+import threading
+import time
+from collections.abc import Callable, Iterable, Iterator
+from typing import Any
+
+import numpy as np
+
+from interfaces.errors import WallGuardError
+from interfaces.frames import CloudFrame, DepthFrame, Frame
+from interfaces.scene import Scene
+from interfaces.sensor import Intrinsics, SensorDescription
+from wallguard.loop import Clock
+
+Pose = tuple[float, float, float]
+
+
+class SourceError(WallGuardError, ValueError):
+    """A frame source cannot be opened (bad specification, missing camera or file)."""
+
+
+# -- renderers ---------------------------------------------------------------------------
+
+
+def scaled_sensor(
+    sensor: SensorDescription, width: int | None, height: int | None
+) -> SensorDescription:
+    """The sensor with its intrinsics scaled to ``width`` x ``height`` pixels (same field of view)."""
+    intr = sensor.intrinsics
+    if intr is None or (width is None and height is None):
+        return sensor
+    w = width if width is not None else round(intr.width * (height or intr.height) / intr.height)
+    h = height if height is not None else round(intr.height * w / intr.width)
+    sx, sy = w / intr.width, h / intr.height
+    scaled = Intrinsics(
+        width=int(w),
+        height=int(h),
+        fx=intr.fx * sx,
+        fy=intr.fy * sy,
+        cx=(intr.cx + 0.5) * sx - 0.5,
+        cy=(intr.cy + 0.5) * sy - 0.5,
+    )
+    from dataclasses import replace
+
+    return replace(sensor, intrinsics=scaled, name=f"{sensor.name}@{w}x{h}" if sensor.name else "")
+
+
+class TickFrames:
+    """Timestamped empty point clouds: a "sensor" for the oracle perceiver."""
+
+    def __init__(self) -> None:
+        self.sensor = SensorDescription(kind="cloud", ground="auto", name="oracle")
+        self._empty = np.zeros((0, 3), dtype=np.float32)
+
+    def frame(self, pose: Pose, t: float, index: int) -> Frame:
+        return CloudFrame(
+            timestamp=t, points=self._empty, sensor=self.sensor, index=index, meta={"pose": pose}
+        )
+
+
+class SceneRenderer:
+    """Depth frames of a scene seen from a robot pose (``datasets.render``).
+
+    Args:
+        scene: what is rendered.
+        sensor: a sensor preset name or file, or a description (its mount places the
+            camera on the robot).
+        width, height: render at this resolution (intrinsics scaled).
+        noise: apply the preset's noise model.
+        seed: for the noise.
+    """
+
+    def __init__(
+        self,
+        scene: Scene,
+        sensor: str | SensorDescription = "realsense-d435",
+        *,
+        width: int | None = None,
+        height: int | None = None,
+        noise: bool = True,
+        seed: int = 0,
+    ) -> None:
+        from datasets import render
+
+        self.scene = scene
+        self._renderer, self.sensor = render.scene_camera(
+            scene, sensor, width=width, height=height, noise=noise, seed=seed
+        )
+
+    def frame(self, pose: Pose, t: float, index: int) -> DepthFrame:
+        return self._renderer.render(pose, t=t, index=index)
+
+
+# -- live sources ------------------------------------------------------------------------
+
+
+class SyntheticSource:
+    """A renderer driven by the run's clock at ``rate`` frames per second.
+
+    Args:
+        renderer: ``frame(pose, t, index) -> Frame``.
+        clock: the run's clock (real or virtual).
+        pose: where the robot really is at clock time t (the simulated robot, or the
+            emulator's ground truth); called once per frame.
+        rate: frames per second.
+        stall_at: seconds after the first frame at which the sensor stalls (fault
+            injection), None for never; ``stall_for`` seconds later it delivers again.
+    """
+
+    def __init__(
+        self,
+        renderer: Any,
+        clock: Clock,
+        pose: Callable[[float], Pose],
+        *,
+        rate: float = 15.0,
+        stall_at: float | None = None,
+        stall_for: float = math.inf,
+    ) -> None:
+        if not (math.isfinite(rate) and rate > 0):
+            message = f"synthetic source: rate must be a finite number > 0 fps, got {rate!r}"
+            raise SourceError(message)
+        self.renderer = renderer
+        self.sensor = getattr(renderer, "sensor", None)
+        self.clock = clock
+        self.pose = pose
+        self.period = 1.0 / rate
+        self.stall_at = stall_at
+        self.stall_for = stall_for
+        self.exhausted = False
+        self._start: float | None = None
+        self._due: float | None = None
+        self._index = 0
+        self.stalled_at: float | None = None
+
+    def stall(self, duration: float = math.inf) -> None:
+        """Stop delivering frames now, for ``duration`` seconds (fault injection)."""
+        now = self.clock.now()
+        start = self._start if self._start is not None else now
+        self.stall_at = now - start
+        self.stall_for = duration
+
+    def _stalled(self, t: float) -> bool:
+        if self.stall_at is None:
+            return False
+        return self.stall_at <= t < self.stall_at + self.stall_for
+
+    def next_frame(self, timeout: float) -> tuple[Frame, float] | None:
+        now = self.clock.now()
+        if self._start is None:
+            self._start = now
+            self._due = now
+        assert self._due is not None
+        if self._due - now > timeout:
+            self.clock.sleep(timeout)
+            return None
+        self.clock.sleep(self._due - now)
+        t_clock = self.clock.now()
+        t = t_clock - self._start
+        if self._stalled(t):
+            if self.stalled_at is None:
+                self.stalled_at = t_clock
+            self._due = max(self._due + self.period, t_clock)
+            left = timeout - (t_clock - now)
+            self.clock.sleep(left)
+            return None
+        pose = self.pose(t_clock)
+        frame = self.renderer.frame(pose, t, self._index)
+        self._index += 1
+        arrival = self.clock.now()
+        self._due += self.period
+        if arrival - self._due > self.period:
+            self._due = arrival  # fell behind: drop the backlog rather than burst
+        return frame, arrival
+
+    def close(self) -> None:
+        return None
+
+
+class ReplaySource:
+    """A finite recording released at its own pace (``speed`` times real time).
+
+    Frames are read one ahead from ``frames`` (typically ``datasets.sources.open_source``)
+    and released when the run's clock reaches their time stamp; ``exhausted`` turns true
+    after the last one.
+    """
+
+    def __init__(
+        self,
+        frames: Iterable[Frame],
+        clock: Clock,
+        *,
+        speed: float = 1.0,
+        on_close: Callable[[], None] | None = None,
+    ) -> None:
+        if not (math.isfinite(speed) and speed > 0):
+            message = f"replay speed must be a finite number > 0, got {speed!r}"
+            raise SourceError(message)
+        self._frames: Iterator[Frame] = iter(frames)
+        self.clock = clock
+        self.speed = speed
+        self.exhausted = False
+        self._pending: Frame | None = None
+        self._origin: tuple[float, float] | None = None
+        self._on_close = on_close
+
+    def next_frame(self, timeout: float) -> tuple[Frame, float] | None:
+        start = self.clock.now()
+        if self._pending is None and not self.exhausted:
+            try:
+                self._pending = next(self._frames)
+            except StopIteration:
+                self.exhausted = True
+        if self._pending is None:
+            self.clock.sleep(timeout)
+            return None
+        frame = self._pending
+        if self._origin is None:
+            self._origin = (start, frame.timestamp)
+        due = self._origin[0] + (frame.timestamp - self._origin[1]) / self.speed
+        now = self.clock.now()
+        if due - start > timeout:
+            self.clock.sleep(timeout - (now - start))
+            return None
+        self.clock.sleep(due - now)
+        self._pending = None
+        return frame, self.clock.now()
+
+    def close(self) -> None:
+        if self._on_close is not None:
+            self._on_close()
+            self._on_close = None
+
+
+class RealSenseSource:
+    """Depth frames from ``pyrealsense2``: a live camera or a ``.bag`` played back.
+
+    A background thread waits for frames and keeps only the newest (a slow loop drops
+    frames rather than falling behind). The sensor description takes its intrinsics and
+    depth scale from the device; the mount, range limits and ground mode from
+    ``template`` (default: ``datasets/sensors/realsense-d435.toml``).
+
+    Args:
+        config: a ``pyrealsense2.config`` factory (tests: one that calls
+            ``enable_device_from_file``); default: the live camera (``serial`` if given)
+            streaming ``width`` x ``height`` z16 at ``fps``.
+        template: the sensor description whose mount and limits apply.
+        clock: the run's clock (arrival times); real time only.
+        real_time: for playback, release frames at their recorded pace.
+    """
+
+    def __init__(
+        self,
+        *,
+        config: Callable[[], Any] | None = None,
+        serial: str | None = None,
+        width: int = 640,
+        height: int = 480,
+        fps: int = 30,
+        template: SensorDescription | None = None,
+        clock: Clock | None = None,
+        real_time: bool = True,
+        wait_ms: int = 1000,
+    ) -> None:
+        import pyrealsense2 as rs
+
+        self.rs = rs
+        self.clock = clock
+        if config is None:
+
+            def live_config() -> Any:
+                cfg = rs.config()
+                if serial:
+                    cfg.enable_device(serial)
+                cfg.enable_stream(rs.stream.depth, width, height, rs.format.z16, fps)
+                return cfg
+
+            config = live_config
+        self.pipeline = rs.pipeline()
+        try:
+            profile = self.pipeline.start(config())
+        except RuntimeError as exc:
+            message = f"cannot start the RealSense pipeline: {exc}"
+            raise SourceError(message) from exc
+        device = profile.get_device()
+        self.playback = None
+        with contextlib.suppress(RuntimeError):
+            pb = device.as_playback()
+            if pb:
+                pb.set_real_time(real_time)
+                self.playback = pb
+        stream = profile.get_stream(rs.stream.depth).as_video_stream_profile()
+        intr = stream.get_intrinsics()
+        depth_units = float(device.first_depth_sensor().get_depth_scale())
+        self.sensor = sensor_from_realsense(
+            width=intr.width,
+            height=intr.height,
+            fx=intr.fx,
+            fy=intr.fy,
+            cx=intr.ppx,
+            cy=intr.ppy,
+            depth_units=depth_units,
+            template=template,
+        )
+        self.exhausted = False
+        self._queue: queue.Queue[tuple[Frame, float]] = queue.Queue(maxsize=1)
+        self._running = True
+        self._wait_ms = wait_ms
+        self._t0: float | None = None
+        self.frames_dropped = 0
+        self._thread = threading.Thread(target=self._run, name="wallguard-realsense", daemon=True)
+        self._thread.start()
+
+    def _now(self) -> float:
+        return self.clock.now() if self.clock is not None else time.perf_counter()
+
+    def _run(self) -> None:
+        index = 0
+        while self._running:
+            try:
+                ok, frames = self.pipeline.try_wait_for_frames(self._wait_ms)
+            except RuntimeError:
+                ok = False
+            if not ok:
+                if self.playback is not None:
+                    self.exhausted = True
+                    return
+                continue
+            depth = frames.get_depth_frame()
+            if not depth:
+                continue
+            arrival = self._now()
+            stamp_ms = float(depth.get_timestamp())
+            if self._t0 is None:
+                self._t0 = stamp_ms
+            image = np.asanyarray(depth.get_data()).copy()
+            frame = DepthFrame(
+                timestamp=(stamp_ms - self._t0) / 1000.0,
+                depth=image,
+                sensor=self.sensor,
+                index=index,
+                meta={
+                    "frame_number": int(depth.get_frame_number()),
+                    "device_timestamp_ms": stamp_ms,
+                },
+            )
+            index += 1
+            try:
+                self._queue.put_nowait((frame, arrival))
+            except queue.Full:
+                with contextlib.suppress(queue.Empty):
+                    self._queue.get_nowait()
+                    self.frames_dropped += 1
+                self._queue.put_nowait((frame, arrival))
+
+    def next_frame(self, timeout: float) -> tuple[Frame, float] | None:
+        try:
+            return self._queue.get(timeout=max(0.0, timeout))
+        except queue.Empty:
+            return None
+
+    def close(self) -> None:
+        self._running = False
+        self._thread.join(timeout=2.0)
+        with contextlib.suppress(RuntimeError):
+            self.pipeline.stop()
+
+
+def sensor_from_realsense(
+    *,
+    width: int,
+    height: int,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    depth_units: float,
+    template: SensorDescription | None = None,
+) -> SensorDescription:
+    """A sensor description from a RealSense stream's intrinsics and depth units (m per raw
+    unit), with the mount, range limits and ground mode of ``template``."""
+    if template is None:
+        template = default_realsense_template()
+    from dataclasses import replace
+
+    scale = 1.0 / depth_units
+    if abs(scale - round(scale)) < 1e-6 * scale:
+        scale = float(round(scale))  # 0.001 m stored as float32 reads 999.99995
+
+    return replace(
+        template,
+        kind="depth",
+        intrinsics=Intrinsics(
+            width=int(width),
+            height=int(height),
+            fx=float(fx),
+            fy=float(fy),
+            cx=float(cx),
+            cy=float(cy),
+        ),
+        depth_scale=scale,
+    )
+
+
+def default_realsense_template() -> SensorDescription:
+    """The shipped D435 description (``datasets/sensors/realsense-d435.toml``)."""
+    from datasets.sensor_models import load_preset
+
+    return load_preset("realsense-d435").sensor
+
+
+__all__ = [
+    "RealSenseSource",
+    "ReplaySource",
+    "SceneRenderer",
+    "SourceError",
+    "SyntheticSource",
+    "TickFrames",
+    "default_realsense_template",
+    "scaled_sensor",
+    "sensor_from_realsense",
+]
