@@ -123,7 +123,11 @@ class RobotBackend(Protocol):
 
 
 class RobotLinkError(WallGuardError):
-    """The connection to the robot is gone (serial port lost, emulator closed)."""
+    """The connection to the robot is gone (serial port lost, stale stream)."""
+
+
+class RobotSafetyStop(WallGuardError):
+    """The robot stopped itself on a hazard (bump, cliff, wheel drop) and refuses motion."""
 
 
 class Sink(Protocol):
@@ -147,6 +151,7 @@ class LoopParams:
             stepped as this long, so the model never integrates across a stall.
         stall_timeout: seconds without a frame before the robot is stopped (live).
         resume_frames: after a stall, frames needed before the robot moves again.
+        link_timeout: seconds a lost robot link may take to come back before the run ends.
     """
 
     speed_limit: float = 0.5
@@ -154,9 +159,10 @@ class LoopParams:
     max_step: float = 0.2
     stall_timeout: float = 0.15
     resume_frames: int = 2
+    link_timeout: float = 5.0
 
     def __post_init__(self) -> None:
-        for name in ("speed_limit", "frame_period", "max_step", "stall_timeout"):
+        for name in ("speed_limit", "frame_period", "max_step", "stall_timeout", "link_timeout"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 message = f"LoopParams.{name} must be a finite number > 0, got {value!r}"
@@ -269,7 +275,7 @@ class Loop:
         tracker: TrackerParams | None = None,
         settings: LoopParams | None = None,
         sinks: Iterable[Sink] = (),
-        clock: Callable[[], float] = time.perf_counter,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.perceiver = perceiver
         self.params = params
@@ -446,7 +452,7 @@ class RealClock:
     """Monotonic wall-clock time, seconds."""
 
     def now(self) -> float:
-        return time.perf_counter()
+        return time.monotonic()
 
     def sleep(self, seconds: float) -> None:
         if seconds > 0:
@@ -472,17 +478,19 @@ class RunReport:
     """How a live or simulated run ended.
 
     Attributes:
-        reason: "duration", "operator" (goal reached or quit), "interrupted" (Ctrl-C),
-            "frames" (the source ran out), "robot-lost" (the link could not be restored).
+        reason: "duration", "operator" (goal reached or quit), "frames" (the source ran
+            out), "robot-lost" (the link did not come back), "safety-stop" (a hazard).
         ticks: frames handled.
         stalls: times the sensor stalled (robot stopped).
         stall_times: clock times at which each stall was detected (robot stopped).
         link_losses: times the robot link failed.
         link_loss_times: clock times at which each link loss was handled.
         duration: seconds of clock time the run took.
+        detail: what stopped it, in words (the hazard of a safety stop).
     """
 
     reason: str = ""
+    detail: str = ""
     ticks: int = 0
     stalls: int = 0
     stall_times: list[float] = field(default_factory=list)
@@ -504,14 +512,17 @@ def run_live(
     """Drive the loop from a live source until ``duration`` or the operator is done.
 
     Safety:
-      * no frame within ``loop.settings.stall_timeout``: the robot is stopped at once
-        (and stays stopped until the sensor delivers again);
-      * the robot link fails (:class:`RobotLinkError`): the robot is stopped (the back-end
-        tries its best), ``reconnect`` is tried once per stall period, and the run ends
-        with ``reason = "robot-lost"`` if it is None or keeps failing for 5 s;
-      * Ctrl-C (KeyboardInterrupt) and any error: the robot is stopped and closed (the
-        Create 2 left in Passive) by the caller's ``finally`` around this call; here the
-        robot is stopped before the exception propagates.
+      * no frame within ``loop.settings.stall_timeout`` of the previous one: the robot is
+        stopped at once, and moves again only after ``resume_frames`` fresh frames;
+      * the robot link fails (:class:`RobotLinkError`: the port is gone, the stream is
+        stale): the robot is stopped as far as the link allows, frames are skipped until
+        ``reconnect()`` (default: the back-end's ``link_ok``) says the link is back, and
+        the run ends with ``reason = "robot-lost"`` after ``link_timeout`` seconds without
+        it (at once when there is no way to tell);
+      * the robot stops itself on a hazard (:class:`RobotSafetyStop`): the run ends with
+        ``reason = "safety-stop"``;
+      * Ctrl-C (KeyboardInterrupt) or any error: the robot is stopped before the exception
+        propagates; the caller's ``finally`` closes it (the Create 2 left in Passive).
     """
     report = RunReport()
     start = clock.now()
@@ -519,6 +530,8 @@ def run_live(
     last_frame = start
     stalled = False
     lost_since: float | None = None
+    if reconnect is None:
+        reconnect = getattr(loop.robot, "link_ok", None)
 
     def event(name: str) -> None:
         if on_event is not None:
@@ -554,16 +567,16 @@ def run_live(
             if stalled:
                 stalled = False
                 event("sensor-back")
+            if lost_since is not None:
+                if reconnect is None or not reconnect():
+                    if now - lost_since > loop.settings.link_timeout:
+                        report.reason = "robot-lost"
+                        break
+                    continue
+                lost_since = None
+                loop.stalled()  # let the link and the sensor settle before moving again
+                event("robot-back")
             try:
-                if lost_since is not None:
-                    if reconnect is None or not reconnect():
-                        if now - lost_since > 5.0:
-                            report.reason = "robot-lost"
-                            break
-                        continue
-                    lost_since = None
-                    loop.stalled()  # settle before moving again
-                    event("robot-back")
                 tick = loop.tick(frame, arrival)
             except RobotLinkError:
                 loop.robot.stop()
@@ -571,12 +584,17 @@ def run_live(
                 report.link_losses += 1
                 report.link_loss_times.append(clock.now())
                 event("robot-lost")
-                if lost_since is None:
-                    lost_since = clock.now()
+                lost_since = clock.now()
                 if reconnect is None:
                     report.reason = "robot-lost"
                     break
                 continue
+            except RobotSafetyStop as exc:
+                loop.robot.stop()
+                report.reason = "safety-stop"
+                report.detail = str(exc)
+                event("safety-stop")
+                break
             report.ticks += 1
             if on_tick is not None:
                 on_tick(tick)
@@ -600,6 +618,7 @@ __all__ = [
     "RealClock",
     "RobotBackend",
     "RobotLinkError",
+    "RobotSafetyStop",
     "RunReport",
     "Sink",
     "Tick",

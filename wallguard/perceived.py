@@ -240,9 +240,9 @@ def depth_obstacle_source(
         width, height: render at this resolution (intrinsics scaled), e.g. 320 x 240.
         noise: apply the preset's noise model (seeded by ``seed``).
     """
-    from wallguard.sources import SceneRenderer
+    from wallguard.sources import SceneCamera
 
-    renderer = SceneRenderer(scene, sensor, width=width, height=height, noise=noise, seed=seed)
+    renderer = SceneCamera(scene, sensor, width=width, height=height, noise=noise, seed=seed)
     perceiver = PipelinePerceiver.for_sensor(renderer.sensor, perception_params)
     return DepthObstacleSource(renderer, perceiver)
 

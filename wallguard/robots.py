@@ -15,16 +15,20 @@ truth, or the odometry for a real robot.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import shutil
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from interfaces.errors import ValidationError
+from interfaces.scene import Scene
 from robot.diffdrive import DiffDriveParams, DiffDriveRobot, wrap_angle
-from wallguard.loop import RobotLinkError
+from wallguard.loop import RobotLinkError, RobotSafetyStop
 
 Pose = tuple[float, float, float]
 
@@ -170,45 +174,167 @@ class RecordedVelocityOperator:
         return None
 
 
-def _create2_classes() -> tuple[Any, Any]:
-    from robot.create2 import driver as create2_driver
-
-    return create2_driver.Create2Driver, create2_driver
-
-
 class Create2Robot:
-    """The Create 2 through ``robot.Create2Driver`` (filled in once the driver lands)."""
+    """The Create 2 through ``robot.Create2Driver`` (a real port or the emulator's pty).
 
-    def __init__(self, driver: Any, true_pose: Callable[[], Pose] | None = None) -> None:
+    Opening puts the robot in Safe mode with odometry starting at ``initial_pose`` (the
+    odometry frame then coincides with the world frame of a goal or a scene). The model
+    uses odometry; :meth:`true_pose` is the emulator's ground truth when there is one.
+
+    Link failures: the driver raises ``NotConnectedError`` while the port is gone and
+    refuses motion while the stream is stale; both become :class:`RobotLinkError`, and
+    :meth:`link_ok` tells when the driver has reconnected (it stops the robot itself on
+    reconnect). A latched hazard (bump, cliff, wheel drop) becomes
+    :class:`RobotSafetyStop`. :meth:`close` stops the wheels and leaves the robot in
+    Passive (so it charges).
+    """
+
+    def __init__(
+        self,
+        driver: Any,
+        *,
+        initial_pose: Pose = (0.0, 0.0, 0.0),
+        true_pose: Callable[[], Pose] | None = None,
+        on_close: Callable[[], None] | None = None,
+    ) -> None:
+        from robot import OIMode
+
         self.driver = driver
         self._true_pose = true_pose
+        self._on_close = on_close
+        if not driver.connected:
+            driver.open()
+        driver.reset_odometry(initial_pose)
+        driver.wait_for_frame(timeout=1.0)
+        driver.set_mode(OIMode.SAFE)
+        self._initial_pose = initial_pose
 
     def pose(self) -> Pose:
-        return tuple(self.driver.pose)  # type: ignore[return-value]
+        return tuple(self.driver.odometry.pose)  # type: ignore[return-value]
 
     def true_pose(self) -> Pose:
         return self._true_pose() if self._true_pose is not None else self.pose()
 
     def velocity(self) -> tuple[float, float, float]:
-        return (0.0, 0.0, 0.0)
+        estimate = self.driver.odometry
+        return (
+            estimate.v * math.cos(estimate.theta),
+            estimate.v * math.sin(estimate.theta),
+            estimate.omega,
+        )
 
     def drive(self, left: float, right: float) -> None:
+        from robot.errors import DriverError, NotConnectedError, SafetyStopError
+
         try:
             self.driver.drive_direct(left, right)
-        except OSError as exc:
+        except NotConnectedError as exc:
             raise RobotLinkError(str(exc)) from exc
+        except SafetyStopError as exc:
+            reason = self.driver.safety_stop
+            if reason is not None:
+                raise RobotSafetyStop(f"the robot stopped itself: {reason}") from exc
+            raise RobotLinkError(str(exc)) from exc  # stale stream: wait for it
+        except DriverError as exc:
+            raise RobotLinkError(str(exc)) from exc  # not in Safe mode (yet, after a reconnect)
 
     def stop(self) -> None:
-        try:
+        from robot.errors import RobotError
+
+        with contextlib.suppress(RobotError, OSError):
             self.driver.stop()
-        except Exception:
-            pass
+
+    def link_ok(self) -> bool:
+        """Whether the driver is connected with a fresh stream in Safe or Full mode."""
+        from robot import OIMode
+
+        driver = self.driver
+        return bool(driver.connected and not driver.stale and driver.mode in (OIMode.SAFE, OIMode.FULL))
 
     def advance(self, now: float) -> None:
         return None
 
     def close(self) -> None:
-        self.driver.close()
+        try:
+            self.stop()
+            self.driver.close()
+        finally:
+            if self._on_close is not None:
+                self._on_close()
+                self._on_close = None
 
 
-__all__ = ["Create2Robot", "RecordedRobot", "RecordedVelocityOperator", "SimRobot"]
+def emulated_create2(
+    scene: Scene | None = None,
+    *,
+    pose: Pose | None = None,
+    link_dir: str | Path | None = None,
+    emulator_config: Any = None,
+    driver_config: Any = None,
+) -> tuple[Create2Robot, Any]:
+    """A Create 2 emulator on a pty (``robot.Create2Emulator``) with the driver on it.
+
+    The emulator starts at the scene's start pose (or ``pose``) and closes its bumper on
+    the scene's obstacles. Its port is reached through a stable link in ``link_dir``
+    (a temporary folder by default), so the driver reconnects after a port loss.
+
+    Returns:
+        (the robot back-end, the emulator) - closing the back-end closes both.
+    """
+    import tempfile
+
+    from robot import Create2Driver, Create2Emulator, DriverConfig, EmulatorConfig
+    from wallguard.commands.emulate import scene_world
+
+    if pose is None:
+        pose = (scene.robot.x, scene.robot.y, scene.robot.theta) if scene is not None else (0.0, 0.0, 0.0)
+    radius = scene.robot.radius if scene is not None else 0.17
+    folder = Path(link_dir) if link_dir is not None else Path(tempfile.mkdtemp(prefix="wallguard-create2-"))
+    world = scene_world(scene) if scene is not None and scene.obstacles else None
+    config = emulator_config if emulator_config is not None else EmulatorConfig(robot_radius=radius)
+    emulator = Create2Emulator(config, world=world, pose=pose, link=folder / "create2")
+    emulator.start()
+    driver = Create2Driver(
+        emulator.port,
+        driver_config if driver_config is not None else DriverConfig(reconnect_interval=RECONNECT_INTERVAL),
+    )
+
+    def close_emulator() -> None:
+        emulator.close()
+        if link_dir is None:
+            shutil.rmtree(folder, ignore_errors=True)
+
+    try:
+        robot = Create2Robot(driver, initial_pose=pose, true_pose=lambda: emulator.pose, on_close=close_emulator)
+    except BaseException:
+        with contextlib.suppress(Exception):
+            driver.close()
+        close_emulator()
+        raise
+    return robot, emulator
+
+
+#: Seconds between reopen attempts while the serial port is gone (the driver's
+#: default is 0.5 s; reopening a missing device is cheap, and the robot keeps its last
+#: command until the driver's stop on reconnect reaches it).
+RECONNECT_INTERVAL = 0.05
+
+
+def create2_on_port(port: str, *, initial_pose: Pose = (0.0, 0.0, 0.0), driver_config: Any = None) -> Create2Robot:
+    """The real Create 2 on ``port`` (``/dev/ttyUSB0``, a ``/dev/serial/by-id`` link)."""
+    from robot import Create2Driver, DriverConfig
+
+    config = driver_config if driver_config is not None else DriverConfig(reconnect_interval=RECONNECT_INTERVAL)
+    driver = Create2Driver(port, config)
+    return Create2Robot(driver, initial_pose=initial_pose)
+
+
+__all__ = [
+    "RECONNECT_INTERVAL",
+    "Create2Robot",
+    "RecordedRobot",
+    "RecordedVelocityOperator",
+    "SimRobot",
+    "create2_on_port",
+    "emulated_create2",
+]

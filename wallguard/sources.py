@@ -12,7 +12,7 @@ Live sources (:class:`wallguard.loop.LiveSource`: ``next_frame(timeout)`` waits 
 
 Renderers (``frame(pose, t, index) -> Frame``) used by the synthetic source:
 
-* :class:`SceneRenderer`: ``datasets.render``'s depth camera at a robot pose;
+* :class:`SceneCamera`: ``datasets.render``'s ray caster and noise model at a robot pose;
 * :class:`TickFrames`: no image at all, only a timestamped empty frame (for the oracle
   perceiver, which reads the scene itself).
 """
@@ -25,6 +25,7 @@ import queue
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -81,37 +82,64 @@ class TickFrames:
         )
 
 
-class SceneRenderer:
-    """Depth frames of a scene seen from a robot pose (``datasets.render``).
+class SceneCamera:
+    """Depth frames of a scene seen from a robot pose: ``datasets.render``'s ray caster,
+    the sensor preset's noise model, and raw integer depth as a camera delivers it.
 
     Args:
-        scene: what is rendered.
-        sensor: a sensor preset name or file, or a description (its mount places the
-            camera on the robot).
-        width, height: render at this resolution (intrinsics scaled).
-        noise: apply the preset's noise model.
-        seed: for the noise.
+        scene: what is rendered (its floor and obstacles; moving obstacles at time t).
+        sensor: a sensor preset name or TOML file (``datasets/sensors``; its ``[noise]``
+            table is the noise model), or a description (then without noise).
+        width, height: render at this resolution (intrinsics scaled, same field of view).
+        noise: apply the preset's noise model (seeded by ``seed``).
+        raw: deliver uint16 depth in the sensor's raw units (``depth_scale`` per metre)
+            rather than float32 metres.
     """
 
     def __init__(
         self,
         scene: Scene,
-        sensor: str | SensorDescription = "realsense-d435",
+        sensor: str | Path | SensorDescription = "realsense-d435",
         *,
         width: int | None = None,
         height: int | None = None,
         noise: bool = True,
         seed: int = 0,
+        raw: bool = True,
     ) -> None:
-        from datasets import render
+        from datasets.render import SceneRenderer
+        from datasets.sensor_models import load_preset
 
+        if isinstance(sensor, SensorDescription):
+            description, model = sensor, None
+        else:
+            preset = load_preset(sensor)
+            description, model = preset.sensor, preset.noise
+        if description.kind != "depth":
+            message = f"synthetic camera: sensor {description.name!r} is a {description.kind!r} sensor, not a depth camera"
+            raise SourceError(message)
         self.scene = scene
-        self._renderer, self.sensor = render.scene_camera(
-            scene, sensor, width=width, height=height, noise=noise, seed=seed
-        )
+        self.sensor = scaled_sensor(description, width, height)
+        self.noise = model if noise else None
+        self.raw = raw
+        self.rng = np.random.default_rng(seed)
+        self._raycaster = SceneRenderer(scene)
 
     def frame(self, pose: Pose, t: float, index: int) -> DepthFrame:
-        return self._renderer.render(pose, t=t, index=index)
+        from interfaces.state import RobotState
+
+        sensor = self.sensor
+        render = self._raycaster.depth(sensor, RobotState(t=t, x=pose[0], y=pose[1], theta=pose[2]), incidence=self.noise is not None)
+        if self.noise is not None:
+            z = self.noise.apply(render.depth, sensor, self.rng, render.incidence_cos)
+        else:
+            z = render.depth.copy()
+            z[(z < sensor.min_range) | (z > sensor.max_range)] = 0.0
+        if self.raw:
+            depth = np.clip(np.rint(z * sensor.depth_scale), 0, np.iinfo(np.uint16).max).astype(np.uint16)
+        else:
+            depth = z.astype(np.float32)
+        return DepthFrame(timestamp=t, depth=depth, sensor=sensor, index=index, meta={"pose": tuple(pose), "labels": render.labels})
 
 
 # -- live sources ------------------------------------------------------------------------
@@ -435,7 +463,7 @@ def default_realsense_template() -> SensorDescription:
 __all__ = [
     "RealSenseSource",
     "ReplaySource",
-    "SceneRenderer",
+    "SceneCamera",
     "SourceError",
     "SyntheticSource",
     "TickFrames",
