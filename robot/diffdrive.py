@@ -117,12 +117,39 @@ def integrate_arc(
     return (x_new, y_new, wrap_angle(theta + dtheta))
 
 
+def ramp_segments(
+    previous: tuple[float, float], command: tuple[float, float], max_accel: float, dt: float
+) -> list[tuple[float, float, float]]:
+    """How the wheel speeds move from ``previous`` to ``command`` within one step.
+
+    Both wheels ramp at ``max_accel`` (the larger change sets the pace, both arrive
+    together), then hold the command for the rest of the step.
+
+    Returns:
+        Segments (duration s, mean v_left m/s, mean v_right m/s) covering ``dt``: the ramp
+        (if any) and the hold (if any). The speeds at the end are :func:`~robot.limits.
+        limit_wheel_accel` of the same arguments.
+    """
+    d_left = command[0] - previous[0]
+    d_right = command[1] - previous[1]
+    peak = max(abs(d_left), abs(d_right))
+    ramp = 0.0 if peak == 0.0 or math.isinf(max_accel) else min(dt, peak / max_accel)
+    segments: list[tuple[float, float, float]] = []
+    if ramp > 0.0:
+        reached = ramp * max_accel / peak  # the fraction of the change made by the ramp's end
+        end = (previous[0] + d_left * reached, previous[1] + d_right * reached)
+        segments.append((ramp, 0.5 * (previous[0] + end[0]), 0.5 * (previous[1] + end[1])))
+    if dt - ramp > 0.0:
+        segments.append((dt - ramp, command[0], command[1]))
+    return segments
+
+
 class DiffDriveRobot:
     """A simulated differential drive: commanded wheel speeds in, pose out.
 
     Each :meth:`step` saturates the command (both wheels scaled together), moves the
     wheel speeds toward it within the acceleration limit, and integrates the pose with
-    the mean of the wheel speeds at the start and the end of the step.
+    the wheel speeds' ramp (the mean speed while ramping, the command after it).
     """
 
     def __init__(
@@ -161,14 +188,23 @@ class DiffDriveRobot:
         p = self.params
         s = self._state
         command = saturate_wheels(v_left_cmd, v_right_cmd, p.max_wheel_speed)
-        v_left, v_right = limit_wheel_accel((s.v_left, s.v_right), command, p.max_wheel_accel, dt)
-        mean_left = 0.5 * (s.v_left + v_left)
-        mean_right = 0.5 * (s.v_right + v_right)
-        v = 0.5 * (mean_left + mean_right)
-        omega = (mean_right - mean_left) / p.wheel_base
-        x, y, theta = integrate_arc(s.pose, v, omega, dt)
+        previous = (s.v_left, s.v_right)
+        v_left, v_right = limit_wheel_accel(previous, command, p.max_wheel_accel, dt)
+        pose = s.pose
+        for duration, mean_left, mean_right in ramp_segments(previous, command, p.max_wheel_accel, dt):
+            v = 0.5 * (mean_left + mean_right)
+            omega = (mean_right - mean_left) / p.wheel_base
+            pose = integrate_arc(pose, v, omega, duration)
+        x, y, theta = pose
         self._state = DiffDriveState(s.t + dt, x, y, theta, v_left, v_right)
         return self._state
 
 
-__all__ = ["DiffDriveParams", "DiffDriveRobot", "DiffDriveState", "integrate_arc", "wrap_angle"]
+__all__ = [
+    "DiffDriveParams",
+    "DiffDriveRobot",
+    "DiffDriveState",
+    "integrate_arc",
+    "ramp_segments",
+    "wrap_angle",
+]

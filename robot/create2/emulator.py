@@ -69,7 +69,8 @@ from robot.create2.protocol import (
     encode_stream_frame,
     members,
 )
-from robot.diffdrive import integrate_arc, wrap_angle
+from robot.diffdrive import integrate_arc, ramp_segments, wrap_angle
+from robot.limits import limit_wheel_accel
 from robot.errors import ParameterError, RobotError
 
 #: (x, y, t) -> (distances (P,) metres, signed, footprint to each obstacle;
@@ -127,6 +128,8 @@ class EmulatorConfig:
             has a bit flipped (fault injection, 0 for a clean line).
         seed: for the fault injection's random numbers.
         banner: lines printed on Reset.
+        mode_report_offset: added to the mode in packet 35 (1 mimics the Roomba 6xx
+            units that report mode + 1, create_robot#64).
     """
 
     stream_period: float = STREAM_PERIOD
@@ -144,8 +147,12 @@ class EmulatorConfig:
     corrupt_rate: float = 0.0
     seed: int = 0
     banner: tuple[str, ...] = DEFAULT_BANNER
+    mode_report_offset: int = 0
 
     def __post_init__(self) -> None:
+        if self.mode_report_offset not in (0, 1):
+            message = f"EmulatorConfig.mode_report_offset must be 0 or 1, got {self.mode_report_offset!r}"
+            raise ParameterError(message)
         positive = (
             "stream_period",
             "wheel_base",
@@ -297,7 +304,7 @@ class Create2Emulator:
         self._t0 = now
         self._last_physics = now
         self._next_tick = now + self.config.stream_period
-        self._next_text = now + 1.0
+        self._next_text = now  # the first charging line comes at once
         with self._lock:
             self._robot.last_activity = now
         self._running = True
@@ -677,10 +684,12 @@ class Create2Emulator:
         elapsed = now - self._last_physics
         self._last_physics = now
         step = self.config.stream_period
-        while elapsed > 1e-9:
-            dt = min(step, elapsed)
-            self._physics_step(dt, now - elapsed + dt)
-            elapsed -= dt
+        # equal sub-steps of at most one period (a late tick is caught up, not skipped)
+        count = max(1, math.ceil(elapsed / step - 1e-9))
+        dt = elapsed / count
+        self._robot.stalled = False
+        for k in range(count):
+            self._physics_step(dt, now - elapsed + (k + 1) * dt)
         self._sense(now)
         self._safety(now)
         self._battery(now, step)
@@ -692,28 +701,28 @@ class Create2Emulator:
         if r.mode not in (OIMode.SAFE, OIMode.FULL) or r.asleep:
             cmd_left = cmd_right = 0.0
         # the motor ramp: both wheels reach the command together
-        dl, dr = cmd_left - r.v_left, cmd_right - r.v_right
-        peak = max(abs(dl), abs(dr))
-        budget = cfg.max_wheel_accel * dt
-        scale = 1.0 if peak <= budget else budget / peak
-        new_left, new_right = r.v_left + dl * scale, r.v_right + dr * scale
-        mean_left, mean_right = 0.5 * (r.v_left + new_left), 0.5 * (r.v_right + new_right)
-        r.v_left, r.v_right = new_left, new_right
-        v = 0.5 * (mean_left + mean_right)
-        omega = (mean_right - mean_left) / cfg.wheel_base
-        start = (r.x, r.y, r.theta)
-        end = integrate_arc(start, v, omega, dt)
-        fraction = 1.0
-        if self.world is not None and (mean_left != 0.0 or mean_right != 0.0):
-            fraction = self._free_fraction(start, v, omega, dt, now)
-        r.stalled = fraction < 1.0
-        if fraction < 1.0:
-            end = integrate_arc(start, v, omega, dt * fraction)
-            # the wheels stall against the obstacle
-            r.v_left = r.v_right = 0.0
-        r.x, r.y, r.theta = end
-        travel_left = mean_left * dt * fraction
-        travel_right = mean_right * dt * fraction
+        previous = (r.v_left, r.v_right)
+        command = (cmd_left, cmd_right)
+        segments = ramp_segments(previous, command, cfg.max_wheel_accel, dt)
+        r.v_left, r.v_right = limit_wheel_accel(previous, command, cfg.max_wheel_accel, dt)
+        travel_left = travel_right = 0.0
+        blocked = False
+        for duration, mean_left, mean_right in segments:
+            v = 0.5 * (mean_left + mean_right)
+            omega = (mean_right - mean_left) / cfg.wheel_base
+            start = (r.x, r.y, r.theta)
+            fraction = 1.0
+            if self.world is not None and (mean_left != 0.0 or mean_right != 0.0):
+                fraction = self._free_fraction(start, v, omega, duration, now)
+            r.x, r.y, r.theta = integrate_arc(start, v, omega, duration * fraction)
+            travel_left += mean_left * duration * fraction
+            travel_right += mean_right * duration * fraction
+            if fraction < 1.0:
+                blocked = True
+                break
+        if blocked:
+            r.stalled = True
+            r.v_left = r.v_right = 0.0  # the wheels stall against the obstacle
         self._count(travel_left, travel_right, cmd_left, cmd_right)
 
     def _clearance(self, x: float, y: float, now: float) -> float:
@@ -878,7 +887,7 @@ class Create2Emulator:
             32: 0,
             33: 0,
             34: 1 if r.charger else 0,
-            35: int(r.mode),
+            35: int(r.mode) + self.config.mode_report_offset,
             36: r.song_playing or 0,
             37: int(song_playing),
             38: len(r.stream_ids),
