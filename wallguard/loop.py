@@ -201,6 +201,8 @@ class Tick:
         frame: the frame itself (for loggers), or None.
         perceived: the perception result.
         state: "run", or "resume" while the loop waits for the sensor to settle after a stall.
+        true_pose: where the robot really was (simulation, the emulator's ground truth),
+            or None when only odometry is known.
     """
 
     index: int
@@ -222,6 +224,7 @@ class Tick:
     frame: Frame | None
     perceived: Perceived
     state: str = "run"
+    true_pose: Pose | None = None
 
     @property
     def speed(self) -> float:
@@ -334,6 +337,8 @@ class Loop:
         """Handle one frame (see the module docstring); ``arrival`` defaults to now."""
         arrival = self.clock() if arrival is None else arrival
         pose = self.robot.pose()
+        true_pose_fn = getattr(self.robot, "true_pose", None)
+        true_pose = tuple(true_pose_fn()) if true_pose_fn is not None else None
         start = self.clock()
         perceived = self.perceiver.perceive(frame, pose)
         perception_end = self.clock()
@@ -407,6 +412,7 @@ class Loop:
             frame=frame,
             perceived=perceived,
             state=state,
+            true_pose=true_pose,  # type: ignore[arg-type]
         )
         self.ticks += 1
         for sink in self.sinks:
@@ -449,7 +455,9 @@ class Clock(Protocol):
 
 
 class RealClock:
-    """Monotonic wall-clock time, seconds."""
+    """Monotonic wall-clock time, seconds (``time.monotonic``, the loop's latency clock)."""
+
+    is_monotonic = True
 
     def now(self) -> float:
         return time.monotonic()
@@ -461,6 +469,8 @@ class RealClock:
 
 class VirtualClock:
     """Simulated time: :meth:`sleep` advances it at once."""
+
+    is_monotonic = False
 
     def __init__(self, start: float = 0.0) -> None:
         self.t = start
@@ -563,6 +573,8 @@ def run_live(
                     break
                 continue
             frame, arrival = got
+            if not getattr(clock, "is_monotonic", False):
+                arrival = loop.clock()  # latency is measured in real time, whatever the run's clock
             last_frame = now
             if stalled:
                 stalled = False

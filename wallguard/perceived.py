@@ -61,6 +61,22 @@ class PipelinePerceiver:
         self.pipeline.reset()
         self._previous_pose = None
 
+    def warm_up(self) -> float:
+        """Run perception once on an empty frame of the sensor's shape and raw type with a
+        throw-away pipeline, so that compiled kernels are ready before the robot moves
+        (the first call compiles them: seconds). Returns the seconds it took."""
+        import time
+
+        from interfaces.frames import DepthFrame
+
+        sensor = self.pipeline.sensor
+        started = time.perf_counter()
+        if sensor.kind == "depth" and sensor.intrinsics is not None:
+            pipeline = type(self.pipeline)(sensor, self.pipeline.params)
+            blank = np.zeros((sensor.intrinsics.height, sensor.intrinsics.width), dtype=np.uint16)
+            pipeline.process(DepthFrame(timestamp=0.0, depth=blank, sensor=sensor))
+        return time.perf_counter() - started
+
     def perceive(self, frame: Frame, pose: Pose) -> Perceived:
         motion = None if self._previous_pose is None else relative_motion(self._previous_pose, pose)
         result = self.pipeline.process(frame, base_motion=motion)

@@ -1,0 +1,410 @@
+"""Assembling a live or simulated run from its specifications (``wallguard live``).
+
+``--sensor realsense[:SERIAL|:FILE.bag] | bag:FILE | seq:DIR | synthetic:SCENE`` and
+``--robot create2:PORT | emulator | sim`` become a frame source, a robot back-end, a
+perceiver and an operator around one :class:`wallguard.loop.Loop`. The same assembly on
+a :class:`~wallguard.loop.VirtualClock` is a closed-loop simulation with perception in
+the loop (:func:`simulate_perceived`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from avoidance import ImpedanceParams
+from interfaces.errors import WallGuardError
+from interfaces.scene import Scene
+from interfaces.sensor import SensorDescription
+from robot.diffdrive import DiffDriveParams
+from wallguard.loop import Clock, Loop, LoopParams, RunReport, Sink, Tick, VirtualClock, run_live
+from wallguard.operator import Operator, operator_from_spec
+from wallguard.perceived import OraclePerceiver, PipelinePerceiver
+from wallguard.robots import SimRobot, create2_on_port, emulated_create2
+from wallguard.sources import (
+    RealSenseSource,
+    ReplaySource,
+    SceneCamera,
+    SourceError,
+    SyntheticSource,
+    TickFrames,
+)
+
+Pose = tuple[float, float, float]
+PerceptionMode = Literal["depth", "oracle"]
+
+
+class SessionError(WallGuardError, ValueError):
+    """A ``--sensor`` / ``--robot`` specification that cannot be used."""
+
+
+SENSOR_HELP = "realsense[:SERIAL|:FILE.bag] | bag:FILE | seq:DIR | synthetic:SCENE"
+ROBOT_HELP = "create2:PORT | emulator | sim"
+
+
+@dataclass(frozen=True, slots=True)
+class SensorSpec:
+    """A parsed ``--sensor``: ``kind`` in realsense / bag / seq / synthetic, and its argument."""
+
+    kind: Literal["realsense", "bag", "seq", "synthetic"]
+    argument: str = ""
+
+    @classmethod
+    def parse(cls, text: str) -> SensorSpec:
+        kind, _, argument = text.partition(":")
+        kind = kind.strip().lower()
+        if kind == "realsense":
+            return cls("realsense", argument)
+        if kind in ("bag", "seq", "synthetic"):
+            if not argument:
+                message = f"--sensor {text!r}: {kind} needs an argument ({kind}:...); expected {SENSOR_HELP}"
+                raise SessionError(message)
+            return cls(kind, argument)  # type: ignore[arg-type]
+        message = f"--sensor {text!r}: unknown sensor kind {kind!r}; expected {SENSOR_HELP}"
+        raise SessionError(message)
+
+
+@dataclass(frozen=True, slots=True)
+class RobotSpec:
+    """A parsed ``--robot``: ``kind`` in create2 / emulator / sim, and the port."""
+
+    kind: Literal["create2", "emulator", "sim"]
+    port: str = ""
+
+    @classmethod
+    def parse(cls, text: str) -> RobotSpec:
+        kind, _, argument = text.partition(":")
+        kind = kind.strip().lower()
+        if kind == "create2":
+            if not argument:
+                message = f"--robot {text!r}: create2 needs the serial port (create2:/dev/ttyUSB0)"
+                raise SessionError(message)
+            return cls("create2", argument)
+        if kind in ("emulator", "sim"):
+            if argument:
+                message = f"--robot {text!r}: {kind} takes no argument"
+                raise SessionError(message)
+            return cls(kind)  # type: ignore[arg-type]
+        message = f"--robot {text!r}: unknown robot {kind!r}; expected {ROBOT_HELP}"
+        raise SessionError(message)
+
+
+@dataclass(frozen=True, slots=True)
+class SessionOptions:
+    """Everything a session needs besides the specifications.
+
+    Attributes:
+        params: the impedance model.
+        nominal: the ``--nominal`` operator specification (None: the scene's own motion
+            for synthetic runs, arrow keys otherwise).
+        perception: "depth" (the perception pipeline) or "oracle" (the scene's exact
+            obstacles; synthetic scenes only).
+        camera: the synthetic camera's sensor preset or file.
+        width, height: synthetic render resolution.
+        rate: synthetic frames per second.
+        noise: the synthetic camera's noise model on or off.
+        seed: the noise's seed.
+        sensor_file: a sensor description (mount, limits) for realsense / bag / seq.
+        perception_params: ``perception.PerceptionParams`` or None for the defaults.
+        loop: the loop's settings (speed limit, stall timeout).
+        stall_at, stall_for: fault injection of the synthetic sensor, seconds.
+        replay_speed: bag / seq replay speed (1 = real time).
+        virtual_time: run a simulated robot on a virtual clock (as fast as it goes).
+    """
+
+    params: ImpedanceParams
+    nominal: str | None = None
+    perception: PerceptionMode = "depth"
+    camera: str = "realsense-d435"
+    width: int = 320
+    height: int = 240
+    rate: float = 15.0
+    noise: bool = True
+    seed: int = 0
+    sensor_file: Path | None = None
+    perception_params: Any = None
+    loop: LoopParams = field(default_factory=LoopParams)
+    stall_at: float | None = None
+    stall_for: float = math.inf
+    replay_speed: float = 1.0
+    virtual_time: bool = False
+
+
+class Session:
+    """A source, a robot and a loop, ready to :meth:`run`; close it in a ``finally``.
+
+    ``scene`` replaces loading ``synthetic:SCENE`` from a file (a scene built in code).
+    """
+
+    def __init__(
+        self,
+        sensor: SensorSpec,
+        robot: RobotSpec,
+        options: SessionOptions,
+        *,
+        scene: Scene | None = None,
+        clock: Clock | None = None,
+        sinks: list[Sink] | None = None,
+    ) -> None:
+        self.sensor_spec = sensor
+        self.robot_spec = robot
+        self.options = options
+        self.scene: Scene | None = None
+        self.emulator: Any = None
+        self._closers: list[Callable[[], None]] = []
+        if options.virtual_time and robot.kind != "sim":
+            message = "virtual time needs --robot sim (a real or emulated robot runs in real time)"
+            raise SessionError(message)
+        if options.virtual_time and sensor.kind != "synthetic":
+            message = "virtual time needs --sensor synthetic:SCENE"
+            raise SessionError(message)
+        from wallguard.loop import RealClock
+
+        self.clock: Clock = clock if clock is not None else (VirtualClock() if options.virtual_time else RealClock())
+        if sensor.kind == "synthetic":
+            from datasets.scene import load_scene
+
+            self.scene = scene if scene is not None else load_scene(sensor.argument)
+        if options.perception == "oracle" and self.scene is None:
+            message = "--perception oracle needs --sensor synthetic:SCENE (the exact obstacles come from the scene)"
+            raise SessionError(message)
+        try:
+            self.robot = self._robot()
+            self._closers.append(self.robot.close)
+            self.source, sensor_description = self._source()
+            self._closers.insert(0, self.source.close)
+            self.perceiver = self._perceiver(sensor_description)
+            if isinstance(self.perceiver, PipelinePerceiver):
+                self.perceiver.warm_up()  # compile before the robot moves, not on its first frame
+            self.operator = self._operator()
+            self._closers.insert(0, self.operator.close)
+            self.loop = Loop(self.perceiver, options.params, self.operator, self.robot, settings=options.loop, sinks=sinks or [])
+        except BaseException:
+            self.close()
+            raise
+
+    # -- assembly ------------------------------------------------------------------------
+
+    def _start_pose(self) -> Pose:
+        if self.scene is not None:
+            r = self.scene.robot
+            return (r.x, r.y, r.theta)
+        return (0.0, 0.0, 0.0)
+
+    def _robot(self) -> Any:
+        spec = self.robot_spec
+        pose = self._start_pose()
+        if spec.kind == "sim":
+            wheel_base = self.scene.robot.wheel_base if self.scene is not None else 0.235
+            return SimRobot(pose, DiffDriveParams(wheel_base=wheel_base, max_wheel_speed=0.5), start_time=self.clock.now())
+        if spec.kind == "emulator":
+            robot, self.emulator = emulated_create2(self.scene, pose=pose)
+            return robot
+        return create2_on_port(spec.port, initial_pose=pose)
+
+    def true_pose(self, t: float) -> Pose:
+        """Where the robot really is at clock time ``t`` (what the renderer draws from)."""
+        self.robot.advance(t)
+        return self.robot.true_pose()
+
+    def _sensor_template(self) -> SensorDescription | None:
+        if self.options.sensor_file is None:
+            return None
+        return SensorDescription.load(self.options.sensor_file)
+
+    def _source(self) -> tuple[Any, SensorDescription | None]:
+        spec = self.sensor_spec
+        o = self.options
+        if spec.kind == "synthetic":
+            assert self.scene is not None
+            renderer: Any
+            if o.perception == "oracle":
+                renderer = TickFrames()
+            else:
+                renderer = SceneCamera(self.scene, o.camera, width=o.width, height=o.height, noise=o.noise, seed=o.seed)
+            source = SyntheticSource(
+                renderer, self.clock, self.true_pose, rate=o.rate, stall_at=o.stall_at, stall_for=o.stall_for
+            )
+            return source, getattr(renderer, "sensor", None)
+        if spec.kind == "realsense":
+            argument = spec.argument
+            template = self._sensor_template()
+            if argument.endswith((".bag", ".db3")):
+                path = Path(argument)
+                if not path.is_file():
+                    message = f"RealSense recording not found: {argument!r}"
+                    raise FileNotFoundError(message)
+                import pyrealsense2 as rs
+
+                def from_file() -> Any:
+                    cfg = rs.config()
+                    cfg.enable_device_from_file(str(path), repeat_playback=False)
+                    return cfg
+
+                rs_source = RealSenseSource(config=from_file, template=template, clock=self.clock, real_time=True)
+            else:
+                rs_source = RealSenseSource(serial=argument or None, template=template, clock=self.clock)
+            return rs_source, rs_source.sensor
+        # bag:FILE / seq:DIR through the datasets readers, at the recording's pace
+        from datasets.sources import open_source
+
+        path = Path(spec.argument)
+        if not path.exists():
+            message = f"--sensor {spec.kind}:{spec.argument}: not found"
+            raise FileNotFoundError(message)
+        reader = open_source(str(path), sensor=o.sensor_file) if o.sensor_file else open_source(str(path))
+        sensor = reader.sensor
+        return ReplaySource(iter(reader), self.clock, speed=o.replay_speed, on_close=reader.close), sensor
+
+    def _perceiver(self, sensor: SensorDescription | None) -> Any:
+        if self.options.perception == "oracle":
+            assert self.scene is not None
+            return OraclePerceiver(self.scene, self.robot.true_pose)
+        if sensor is None:
+            message = f"--sensor {self.sensor_spec.kind}:{self.sensor_spec.argument}: the source has no sensor description"
+            raise SourceError(message)
+        return PipelinePerceiver.for_sensor(sensor, self.options.perception_params)
+
+    def _operator(self) -> Operator:
+        spec = self.options.nominal
+        if spec is None:
+            spec = "scene" if self.scene is not None else "keys"
+        return operator_from_spec(spec, self.scene)
+
+    # -- running -------------------------------------------------------------------------
+
+    def run(
+        self,
+        duration: float = math.inf,
+        *,
+        on_tick: Callable[[Tick], None] | None = None,
+        on_event: Callable[[str, float], None] | None = None,
+    ) -> RunReport:
+        return run_live(self.loop, self.source, self.clock, duration=duration, on_tick=on_tick, on_event=on_event)
+
+    def close(self) -> None:
+        """Stop everything: the source, the operator's terminal, and the robot (left in
+        Passive); every closer runs even if one fails."""
+        errors: list[BaseException] = []
+        while self._closers:
+            closer = self._closers.pop(0)
+            try:
+                closer()
+            except Exception as exc:
+                errors.append(exc)
+        if errors:
+            raise errors[0]
+
+    def __enter__(self) -> Session:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+@dataclass(slots=True)
+class ClosedLoopResult:
+    """A perception-in-the-loop simulation (see :func:`simulate_perceived`).
+
+    Attributes:
+        ticks: every tick of the loop.
+        report: how the run ended.
+        summary: reached_goal, collided, min_clearance_m, time_to_goal_s, stop distance.
+    """
+
+    ticks: list[Tick]
+    report: RunReport
+    summary: dict[str, Any]
+
+
+def closed_loop_summary(scene: Scene, ticks: list[Tick], report: RunReport) -> dict[str, Any]:
+    """Goal, contact and clearance figures of a closed-loop run from its true poses."""
+    import numpy as np
+
+    from datasets.geometry import Clearance
+
+    clearance = Clearance(scene)
+    poses = [t.true_pose if t.true_pose is not None else t.pose for t in ticks]
+    c = np.array([clearance.minimum(p[0], p[1], t.t) for p, t in zip(poses, ticks)]) if ticks else np.zeros(0)
+    finite = c[np.isfinite(c)]
+    robot = scene.robot
+    reached = False
+    time_to_goal = None
+    if robot.mode == "goal" and robot.goal is not None:
+        for p, t in zip(poses, ticks):
+            if math.hypot(p[0] - robot.goal[0], p[1] - robot.goal[1]) <= robot.goal_tolerance:
+                reached = True
+                time_to_goal = t.t
+                break
+    speeds = np.array([t.speed for t in ticks]) if ticks else np.zeros(0)
+    nearest_ahead = None
+    if ticks and robot.mode == "constant":
+        nearest_ahead = float(finite[-1]) if finite.size else None
+    return {
+        "scene": scene.name,
+        "frames": len(ticks),
+        "reached_goal": reached,
+        "time_to_goal_s": time_to_goal,
+        "collided": bool(finite.size and finite.min() < 0.0),
+        "min_clearance_m": float(finite.min()) if finite.size else math.inf,
+        "final_clearance_m": nearest_ahead,
+        "final_speed_mps": float(speeds[-1]) if speeds.size else 0.0,
+        "end": report.reason,
+    }
+
+
+def simulate_perceived(
+    scene: Scene,
+    params: ImpedanceParams,
+    *,
+    perception: PerceptionMode = "depth",
+    camera: str = "realsense-d435",
+    width: int = 160,
+    height: int = 120,
+    rate: float = 15.0,
+    noise: bool = True,
+    seed: int = 0,
+    duration: float | None = None,
+    speed_limit: float = 0.5,
+    perception_params: Any = None,
+) -> ClosedLoopResult:
+    """The scene on a virtual clock with the camera rendered at the simulated robot's pose
+    and perception in the loop (or the exact obstacles), a differential-drive robot
+    tracking the corrected velocity (eqs. 11-13); stops at the goal."""
+    from wallguard.loop import LoopParams
+
+    options = SessionOptions(
+        params=params,
+        nominal="scene",
+        perception=perception,
+        camera=camera,
+        width=width,
+        height=height,
+        rate=rate,
+        noise=noise,
+        seed=seed,
+        perception_params=perception_params,
+        loop=LoopParams(speed_limit=min(speed_limit, scene.robot.max_speed), frame_period=1.0 / rate),
+        virtual_time=True,
+    )
+    ticks: list[Tick] = []
+    with Session(SensorSpec("synthetic", scene.name or "scene"), RobotSpec("sim"), options, scene=scene) as session:
+        report = session.run(scene.duration if duration is None else duration, on_tick=ticks.append)
+    return ClosedLoopResult(ticks, report, closed_loop_summary(scene, ticks, report))
+
+
+__all__ = [
+    "ROBOT_HELP",
+    "SENSOR_HELP",
+    "ClosedLoopResult",
+    "RobotSpec",
+    "SensorSpec",
+    "Session",
+    "SessionError",
+    "SessionOptions",
+    "closed_loop_summary",
+    "simulate_perceived",
+]
