@@ -301,10 +301,12 @@ class Loop:
 
     def checkpoint(self) -> dict[str, Any]:
         """Everything that carries over from one frame to the next (the perceiver's
-        tracks, the model's and the tracker's state, the operator), for ``--resume``.
+        tracks, the robot back-end, the model's and the tracker's state, the operator),
+        for ``--resume`` of offline runs (a recorded robot: real ones cannot be pickled).
         The objects are the live ones: pickle the result to keep it."""
         return {
             "perceiver": self.perceiver,
+            "robot": self.robot,
             "controller": self.controller,
             "tracker": self.tracker,
             "operator": self.operator,
@@ -317,6 +319,7 @@ class Loop:
     def restore(self, checkpoint: Mapping[str, Any]) -> None:
         """Continue from a :meth:`checkpoint` (typically unpickled)."""
         self.perceiver = checkpoint["perceiver"]
+        self.robot = checkpoint["robot"]
         self.controller = checkpoint["controller"]
         self.tracker = checkpoint["tracker"]
         self.operator = checkpoint["operator"]

@@ -354,6 +354,14 @@ class RerunLogger:
         latency = tick.times.durations_ms()["perception_to_force"]
         rec.log("plots/latency/perception_to_force_ms", rr.Scalars(latency))
 
+    def trajectory_state(self) -> list[list[float]]:
+        """The trajectory vertices logged so far (for ``--resume``)."""
+        return [list(p) for p in self._trajectory]
+
+    def restore_trajectory(self, vertices: list[list[float]]) -> None:
+        """Continue the trajectory of an earlier session."""
+        self._trajectory = [list(p) for p in vertices]
+
     def flush(self) -> None:
         """Write what is buffered (the file sink batches for up to 200 ms)."""
         self.rec.flush()

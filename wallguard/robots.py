@@ -3,8 +3,8 @@
 * :class:`SimRobot`: a kinematic differential drive (``robot.DiffDriveRobot``) that moves
   when the run's clock advances (simulation, and ``wallguard live --robot sim``);
 * :class:`RecordedRobot`: no robot at all (offline processing): the pose is the
-  recording's own (ground truth or odometry, interpolated at the frame's time) or fixed,
-  and the wheel commands are only logged;
+  recording's own (each frame's ground truth or recorded camera pose) or fixed, and the
+  wheel commands are only logged;
 * :class:`Create2Robot`: the iRobot Create 2 through ``robot.Create2Driver`` on a serial
   port, or on the emulator's pseudo-terminal (:func:`emulated_create2`).
 
@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import math
 import shutil
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -25,7 +26,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from interfaces.errors import ValidationError
+from interfaces.frames import Frame
 from interfaces.scene import Scene
 from robot.diffdrive import DiffDriveParams, DiffDriveRobot, wrap_angle
 from wallguard.loop import RobotLinkError, RobotSafetyStop
@@ -85,35 +86,73 @@ class SimRobot:
         self.stop()
 
 
-class RecordedRobot:
-    """The robot of a recording: its pose from the recording, commands only logged.
+def recorded_pose(frame: Frame) -> Pose | None:
+    """The robot base pose (x, y, theta) a recorded frame carries, world frame, or None.
 
-    Args:
-        trajectory: (T, 4) float64 rows ``t, x, y, theta`` (seconds, metres, radians,
-            world frame), increasing in t; None: the robot stays at ``pose``.
-        pose: the fixed pose when there is no trajectory.
+    From ``meta["truth"]`` (rendered sequences: the robot state), else from the sensor's
+    recorded pose (``meta["optical2world"]`` for depth, ``meta["body2world"]`` for scans,
+    e.g. TUM ``groundtruth.txt``) and the sensor's mount.
+    """
+    truth = frame.meta.get("truth")
+    robot = getattr(truth, "robot", None)
+    if robot is not None:
+        return (float(robot.x), float(robot.y), float(robot.theta))
+    mount = frame.sensor.mount
+    if mount is None:
+        return None
+    if "optical2world" in frame.meta:
+        sensor2world = np.asarray(frame.meta["optical2world"], dtype=np.float64)
+        sensor2base = mount.optical2base()
+    elif "body2world" in frame.meta:
+        sensor2world = np.asarray(frame.meta["body2world"], dtype=np.float64)
+        sensor2base = mount.body2base()
+    else:
+        return None
+    base2world = sensor2world @ np.linalg.inv(sensor2base)
+    return (
+        float(base2world[0, 3]),
+        float(base2world[1, 3]),
+        math.atan2(base2world[1, 0], base2world[0, 0]),
+    )
+
+
+class RecordedRobot:
+    """The robot of a recording (offline processing): no wheels, the pose from the frames.
+
+    :meth:`observe` takes each frame's recorded pose (:func:`recorded_pose`) and the
+    velocity between consecutive poses (or the ground truth's own); without one the
+    robot stays where it is (``pose``, default the origin: obstacles then stay in the
+    base frame). Wheel commands are only remembered.
     """
 
-    def __init__(
-        self, trajectory: npt.ArrayLike | None = None, pose: Pose = (0.0, 0.0, 0.0)
-    ) -> None:
+    def __init__(self, pose: Pose = (0.0, 0.0, 0.0)) -> None:
         self._pose = (float(pose[0]), float(pose[1]), float(pose[2]))
         self._velocity = (0.0, 0.0, 0.0)
-        self.trajectory: npt.NDArray[np.float64] | None = None
-        if trajectory is not None:
-            traj = np.asarray(trajectory, dtype=np.float64)
-            if traj.ndim != 2 or traj.shape[1] != 4 or len(traj) == 0:
-                message = (
-                    f"RecordedRobot.trajectory must have shape (T, 4) with T >= 1, got {traj.shape}"
-                )
-                raise ValidationError(message)
-            if np.any(np.diff(traj[:, 0]) <= 0):
-                message = "RecordedRobot.trajectory times must increase strictly"
-                raise ValidationError(message)
-            self.trajectory = traj
-            self._unwrapped = np.unwrap(traj[:, 3])
-            self._pose = (float(traj[0, 1]), float(traj[0, 2]), float(traj[0, 3]))
+        self._stamp: float | None = None
+        self.has_poses = False
         self.last_command = (0.0, 0.0)
+
+    def observe(self, frame: Frame) -> bool:
+        """Move to the frame's recorded pose; whether it had one."""
+        pose = recorded_pose(frame)
+        if pose is None:
+            return False
+        truth = frame.meta.get("truth")
+        robot = getattr(truth, "robot", None)
+        if robot is not None and (robot.vx != 0.0 or robot.vy != 0.0 or robot.omega != 0.0):
+            self._velocity = (float(robot.vx), float(robot.vy), float(robot.omega))
+        elif self._stamp is not None and frame.timestamp > self._stamp and self.has_poses:
+            dt = frame.timestamp - self._stamp
+            dtheta = wrap_angle(pose[2] - self._pose[2])
+            self._velocity = (
+                (pose[0] - self._pose[0]) / dt,
+                (pose[1] - self._pose[1]) / dt,
+                dtheta / dt,
+            )
+        self._pose = pose
+        self._stamp = frame.timestamp
+        self.has_poses = True
+        return True
 
     def pose(self) -> Pose:
         return self._pose
@@ -131,22 +170,7 @@ class RecordedRobot:
         self.last_command = (0.0, 0.0)
 
     def advance(self, now: float) -> None:
-        traj = self.trajectory
-        if traj is None:
-            return
-        t = traj[:, 0]
-        x = float(np.interp(now, t, traj[:, 1]))
-        y = float(np.interp(now, t, traj[:, 2]))
-        theta = wrap_angle(float(np.interp(now, t, self._unwrapped)))
-        self._pose = (x, y, theta)
-        if len(t) >= 2:
-            k = int(np.clip(np.searchsorted(t, now) - 1, 0, len(t) - 2))
-            span = t[k + 1] - t[k]
-            self._velocity = (
-                float((traj[k + 1, 1] - traj[k, 1]) / span),
-                float((traj[k + 1, 2] - traj[k, 2]) / span),
-                float((self._unwrapped[k + 1] - self._unwrapped[k]) / span),
-            )
+        return None
 
     def close(self) -> None:
         return None
@@ -249,7 +273,9 @@ class Create2Robot:
         from robot import OIMode
 
         driver = self.driver
-        return bool(driver.connected and not driver.stale and driver.mode in (OIMode.SAFE, OIMode.FULL))
+        return bool(
+            driver.connected and not driver.stale and driver.mode in (OIMode.SAFE, OIMode.FULL)
+        )
 
     def advance(self, now: float) -> None:
         return None
@@ -283,29 +309,46 @@ def emulated_create2(
     """
     import tempfile
 
-    from robot import Create2Driver, Create2Emulator, DriverConfig, EmulatorConfig
+    from robot import Create2Driver, Create2Emulator, DriverConfig, EmulatorConfig, OIMode
     from wallguard.commands.emulate import scene_world
 
     if pose is None:
-        pose = (scene.robot.x, scene.robot.y, scene.robot.theta) if scene is not None else (0.0, 0.0, 0.0)
+        pose = (
+            (scene.robot.x, scene.robot.y, scene.robot.theta)
+            if scene is not None
+            else (0.0, 0.0, 0.0)
+        )
     radius = scene.robot.radius if scene is not None else 0.17
-    folder = Path(link_dir) if link_dir is not None else Path(tempfile.mkdtemp(prefix="wallguard-create2-"))
+    folder = (
+        Path(link_dir)
+        if link_dir is not None
+        else Path(tempfile.mkdtemp(prefix="wallguard-create2-"))
+    )
     world = scene_world(scene) if scene is not None and scene.obstacles else None
     config = emulator_config if emulator_config is not None else EmulatorConfig(robot_radius=radius)
     emulator = Create2Emulator(config, world=world, pose=pose, link=folder / "create2")
     emulator.start()
     driver = Create2Driver(
         emulator.port,
-        driver_config if driver_config is not None else DriverConfig(reconnect_interval=RECONNECT_INTERVAL),
+        driver_config
+        if driver_config is not None
+        else DriverConfig(reconnect_interval=RECONNECT_INTERVAL),
     )
 
     def close_emulator() -> None:
+        # let the emulated robot act on the driver's last bytes (stop, Start = Passive)
+        # before its thread ends, as a real robot would after the cable is closed
+        deadline = time.monotonic() + 0.5
+        while emulator.mode != OIMode.PASSIVE and time.monotonic() < deadline:
+            time.sleep(0.005)
         emulator.close()
         if link_dir is None:
             shutil.rmtree(folder, ignore_errors=True)
 
     try:
-        robot = Create2Robot(driver, initial_pose=pose, true_pose=lambda: emulator.pose, on_close=close_emulator)
+        robot = Create2Robot(
+            driver, initial_pose=pose, true_pose=lambda: emulator.pose, on_close=close_emulator
+        )
     except BaseException:
         with contextlib.suppress(Exception):
             driver.close()
@@ -320,11 +363,17 @@ def emulated_create2(
 RECONNECT_INTERVAL = 0.05
 
 
-def create2_on_port(port: str, *, initial_pose: Pose = (0.0, 0.0, 0.0), driver_config: Any = None) -> Create2Robot:
+def create2_on_port(
+    port: str, *, initial_pose: Pose = (0.0, 0.0, 0.0), driver_config: Any = None
+) -> Create2Robot:
     """The real Create 2 on ``port`` (``/dev/ttyUSB0``, a ``/dev/serial/by-id`` link)."""
     from robot import Create2Driver, DriverConfig
 
-    config = driver_config if driver_config is not None else DriverConfig(reconnect_interval=RECONNECT_INTERVAL)
+    config = (
+        driver_config
+        if driver_config is not None
+        else DriverConfig(reconnect_interval=RECONNECT_INTERVAL)
+    )
     driver = Create2Driver(port, config)
     return Create2Robot(driver, initial_pose=initial_pose)
 
@@ -337,4 +386,5 @@ __all__ = [
     "SimRobot",
     "create2_on_port",
     "emulated_create2",
+    "recorded_pose",
 ]

@@ -163,7 +163,11 @@ class Session:
             raise SessionError(message)
         from wallguard.loop import RealClock
 
-        self.clock: Clock = clock if clock is not None else (VirtualClock() if options.virtual_time else RealClock())
+        self.clock: Clock = (
+            clock
+            if clock is not None
+            else (VirtualClock() if options.virtual_time else RealClock())
+        )
         if sensor.kind == "synthetic":
             from datasets.scene import load_scene
 
@@ -181,7 +185,14 @@ class Session:
                 self.perceiver.warm_up()  # compile before the robot moves, not on its first frame
             self.operator = self._operator()
             self._closers.insert(0, self.operator.close)
-            self.loop = Loop(self.perceiver, options.params, self.operator, self.robot, settings=options.loop, sinks=sinks or [])
+            self.loop = Loop(
+                self.perceiver,
+                options.params,
+                self.operator,
+                self.robot,
+                settings=options.loop,
+                sinks=sinks or [],
+            )
         except BaseException:
             self.close()
             raise
@@ -199,7 +210,11 @@ class Session:
         pose = self._start_pose()
         if spec.kind == "sim":
             wheel_base = self.scene.robot.wheel_base if self.scene is not None else 0.235
-            return SimRobot(pose, DiffDriveParams(wheel_base=wheel_base, max_wheel_speed=0.5), start_time=self.clock.now())
+            return SimRobot(
+                pose,
+                DiffDriveParams(wheel_base=wheel_base, max_wheel_speed=0.5),
+                start_time=self.clock.now(),
+            )
         if spec.kind == "emulator":
             robot, self.emulator = emulated_create2(self.scene, pose=pose)
             return robot
@@ -224,9 +239,16 @@ class Session:
             if o.perception == "oracle":
                 renderer = TickFrames()
             else:
-                renderer = SceneCamera(self.scene, o.camera, width=o.width, height=o.height, noise=o.noise, seed=o.seed)
+                renderer = SceneCamera(
+                    self.scene, o.camera, width=o.width, height=o.height, noise=o.noise, seed=o.seed
+                )
             source = SyntheticSource(
-                renderer, self.clock, self.true_pose, rate=o.rate, stall_at=o.stall_at, stall_for=o.stall_for
+                renderer,
+                self.clock,
+                self.true_pose,
+                rate=o.rate,
+                stall_at=o.stall_at,
+                stall_for=o.stall_for,
             )
             return source, getattr(renderer, "sensor", None)
         if spec.kind == "realsense":
@@ -244,9 +266,13 @@ class Session:
                     cfg.enable_device_from_file(str(path), repeat_playback=False)
                     return cfg
 
-                rs_source = RealSenseSource(config=from_file, template=template, clock=self.clock, real_time=True)
+                rs_source = RealSenseSource(
+                    config=from_file, template=template, clock=self.clock, real_time=True
+                )
             else:
-                rs_source = RealSenseSource(serial=argument or None, template=template, clock=self.clock)
+                rs_source = RealSenseSource(
+                    serial=argument or None, template=template, clock=self.clock
+                )
             return rs_source, rs_source.sensor
         # bag:FILE / seq:DIR through the datasets readers, at the recording's pace
         from datasets.sources import open_source
@@ -255,9 +281,15 @@ class Session:
         if not path.exists():
             message = f"--sensor {spec.kind}:{spec.argument}: not found"
             raise FileNotFoundError(message)
-        reader = open_source(str(path), sensor=o.sensor_file) if o.sensor_file else open_source(str(path))
+        reader = (
+            open_source(str(path), sensor=o.sensor_file)
+            if o.sensor_file
+            else open_source(str(path))
+        )
         sensor = reader.sensor
-        return ReplaySource(iter(reader), self.clock, speed=o.replay_speed, on_close=reader.close), sensor
+        return ReplaySource(
+            iter(reader), self.clock, speed=o.replay_speed, on_close=reader.close
+        ), sensor
 
     def _perceiver(self, sensor: SensorDescription | None) -> Any:
         if self.options.perception == "oracle":
@@ -283,7 +315,14 @@ class Session:
         on_tick: Callable[[Tick], None] | None = None,
         on_event: Callable[[str, float], None] | None = None,
     ) -> RunReport:
-        return run_live(self.loop, self.source, self.clock, duration=duration, on_tick=on_tick, on_event=on_event)
+        return run_live(
+            self.loop,
+            self.source,
+            self.clock,
+            duration=duration,
+            on_tick=on_tick,
+            on_event=on_event,
+        )
 
     def close(self) -> None:
         """Stop everything: the source, the operator's terminal, and the robot (left in
@@ -328,7 +367,11 @@ def closed_loop_summary(scene: Scene, ticks: list[Tick], report: RunReport) -> d
 
     clearance = Clearance(scene)
     poses = [t.true_pose if t.true_pose is not None else t.pose for t in ticks]
-    c = np.array([clearance.minimum(p[0], p[1], t.t) for p, t in zip(poses, ticks)]) if ticks else np.zeros(0)
+    c = (
+        np.array([clearance.minimum(p[0], p[1], t.t) for p, t in zip(poses, ticks)])
+        if ticks
+        else np.zeros(0)
+    )
     finite = c[np.isfinite(c)]
     robot = scene.robot
     reached = False
@@ -387,11 +430,15 @@ def simulate_perceived(
         noise=noise,
         seed=seed,
         perception_params=perception_params,
-        loop=LoopParams(speed_limit=min(speed_limit, scene.robot.max_speed), frame_period=1.0 / rate),
+        loop=LoopParams(
+            speed_limit=min(speed_limit, scene.robot.max_speed), frame_period=1.0 / rate
+        ),
         virtual_time=True,
     )
     ticks: list[Tick] = []
-    with Session(SensorSpec("synthetic", scene.name or "scene"), RobotSpec("sim"), options, scene=scene) as session:
+    with Session(
+        SensorSpec("synthetic", scene.name or "scene"), RobotSpec("sim"), options, scene=scene
+    ) as session:
         report = session.run(scene.duration if duration is None else duration, on_tick=ticks.append)
     return ClosedLoopResult(ticks, report, closed_loop_summary(scene, ticks, report))
 

@@ -108,19 +108,20 @@ class SceneCamera:
         raw: bool = True,
     ) -> None:
         from datasets.render import SceneRenderer
-        from datasets.sensor_models import load_preset
+        from datasets.sensor_models import DepthNoise, load_preset
 
         if isinstance(sensor, SensorDescription):
             description, model = sensor, None
         else:
             preset = load_preset(sensor)
-            description, model = preset.sensor, preset.noise
+            description = preset.sensor
+            model = preset.noise if isinstance(preset.noise, DepthNoise) else None
         if description.kind != "depth":
             message = f"synthetic camera: sensor {description.name!r} is a {description.kind!r} sensor, not a depth camera"
             raise SourceError(message)
         self.scene = scene
         self.sensor = scaled_sensor(description, width, height)
-        self.noise = model if noise else None
+        self.noise: DepthNoise | None = model if noise else None
         self.raw = raw
         self.rng = np.random.default_rng(seed)
         self._raycaster = SceneRenderer(scene)
@@ -129,17 +130,29 @@ class SceneCamera:
         from interfaces.state import RobotState
 
         sensor = self.sensor
-        render = self._raycaster.depth(sensor, RobotState(t=t, x=pose[0], y=pose[1], theta=pose[2]), incidence=self.noise is not None)
+        render = self._raycaster.depth(
+            sensor,
+            RobotState(t=t, x=pose[0], y=pose[1], theta=pose[2]),
+            incidence=self.noise is not None,
+        )
         if self.noise is not None:
             z = self.noise.apply(render.depth, sensor, self.rng, render.incidence_cos)
         else:
             z = render.depth.copy()
             z[(z < sensor.min_range) | (z > sensor.max_range)] = 0.0
         if self.raw:
-            depth = np.clip(np.rint(z * sensor.depth_scale), 0, np.iinfo(np.uint16).max).astype(np.uint16)
+            depth = np.clip(np.rint(z * sensor.depth_scale), 0, np.iinfo(np.uint16).max).astype(
+                np.uint16
+            )
         else:
             depth = z.astype(np.float32)
-        return DepthFrame(timestamp=t, depth=depth, sensor=sensor, index=index, meta={"pose": tuple(pose), "labels": render.labels})
+        return DepthFrame(
+            timestamp=t,
+            depth=depth,
+            sensor=sensor,
+            index=index,
+            meta={"pose": tuple(pose), "labels": render.labels},
+        )
 
 
 # -- live sources ------------------------------------------------------------------------

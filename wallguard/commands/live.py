@@ -53,14 +53,30 @@ def register(sub: Any) -> None:
         type=Path,
         help="sensor description TOML (mount, range limits, ground) for realsense, bag and seq sources",
     )
-    parser.add_argument("--camera", default="realsense-d435", help="synthetic camera preset or TOML (default: realsense-d435)")
-    parser.add_argument("--width", type=int, default=320, help="synthetic render width, pixels (default 320)")
-    parser.add_argument("--height", type=int, default=240, help="synthetic render height, pixels (default 240)")
-    parser.add_argument("--rate", type=float, default=15.0, help="synthetic frames per second (default 15)")
-    parser.add_argument("--no-noise", action="store_true", help="render exact depth (no sensor noise model)")
+    parser.add_argument(
+        "--camera",
+        default="realsense-d435",
+        help="synthetic camera preset or TOML (default: realsense-d435)",
+    )
+    parser.add_argument(
+        "--width", type=int, default=320, help="synthetic render width, pixels (default 320)"
+    )
+    parser.add_argument(
+        "--height", type=int, default=240, help="synthetic render height, pixels (default 240)"
+    )
+    parser.add_argument(
+        "--rate", type=float, default=15.0, help="synthetic frames per second (default 15)"
+    )
+    parser.add_argument(
+        "--no-noise", action="store_true", help="render exact depth (no sensor noise model)"
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the synthetic noise")
-    parser.add_argument("--duration", type=float, help="seconds to run (default: the scene's, else until Ctrl-C)")
-    parser.add_argument("--speed-limit", type=float, default=0.5, help="largest corrected speed, m/s (default 0.5)")
+    parser.add_argument(
+        "--duration", type=float, help="seconds to run (default: the scene's, else until Ctrl-C)"
+    )
+    parser.add_argument(
+        "--speed-limit", type=float, default=0.5, help="largest corrected speed, m/s (default 0.5)"
+    )
     parser.add_argument(
         "--stall-timeout",
         type=float,
@@ -72,21 +88,31 @@ def register(sub: Any) -> None:
         type=float,
         help="fault injection: the synthetic sensor stops delivering this many seconds in",
     )
-    parser.add_argument("--stall-for", type=float, default=math.inf, help="... for this long (default: for good)")
-    parser.add_argument("--replay-speed", type=float, default=1.0, help="bag/seq replay speed (1 = real time)")
+    parser.add_argument(
+        "--stall-for", type=float, default=math.inf, help="... for this long (default: for good)"
+    )
+    parser.add_argument(
+        "--replay-speed", type=float, default=1.0, help="bag/seq replay speed (1 = real time)"
+    )
     parser.add_argument(
         "--fast",
         action="store_true",
         help="with --robot sim and a synthetic sensor: run on a virtual clock, as fast as it goes",
     )
     view = parser.add_mutually_exclusive_group()
-    view.add_argument("--rerun", type=Path, metavar="FILE.rrd", help="record the run for the rerun viewer")
+    view.add_argument(
+        "--rerun", type=Path, metavar="FILE.rrd", help="record the run for the rerun viewer"
+    )
     view.add_argument(
         "--rerun-serve",
         action="store_true",
         help="serve the run live to a rerun web viewer (the URL is printed)",
     )
-    parser.add_argument("--out", type=Path, help="also write obstacles.jsonl, commands.csv, latency.csv, summary.json here")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        help="also write obstacles.jsonl, commands.csv, latency.csv, summary.json here",
+    )
     parser.add_argument("--overwrite", action="store_true", help="replace a complete run in --out")
     parser.set_defaults(handler=run)
 
@@ -98,9 +124,21 @@ def _check_args(args: argparse.Namespace) -> None:
         ("--width", args.width, args.width > 0),
         ("--height", args.height, args.height > 0),
         ("--rate", args.rate, math.isfinite(args.rate) and args.rate > 0),
-        ("--speed-limit", args.speed_limit, math.isfinite(args.speed_limit) and args.speed_limit > 0),
-        ("--stall-timeout", args.stall_timeout, math.isfinite(args.stall_timeout) and args.stall_timeout > 0),
-        ("--replay-speed", args.replay_speed, math.isfinite(args.replay_speed) and args.replay_speed > 0),
+        (
+            "--speed-limit",
+            args.speed_limit,
+            math.isfinite(args.speed_limit) and args.speed_limit > 0,
+        ),
+        (
+            "--stall-timeout",
+            args.stall_timeout,
+            math.isfinite(args.stall_timeout) and args.stall_timeout > 0,
+        ),
+        (
+            "--replay-speed",
+            args.replay_speed,
+            math.isfinite(args.replay_speed) and args.replay_speed > 0,
+        ),
     ]
     if args.duration is not None:
         checks.append(("--duration", args.duration, args.duration > 0))
@@ -158,7 +196,11 @@ def run(args: argparse.Namespace) -> int:
         replay_speed=args.replay_speed,
         virtual_time=bool(args.fast),
     )
-    duration = args.duration if args.duration is not None else (scene.duration if scene is not None else math.inf)
+    duration = (
+        args.duration
+        if args.duration is not None
+        else (scene.duration if scene is not None else math.inf)
+    )
 
     sinks: list[Any] = []
     logger = None
@@ -167,12 +209,20 @@ def run(args: argparse.Namespace) -> int:
         recording = rerun_log.to_file(args.rerun)
     elif args.rerun_serve:
         recording, url = rerun_log.serve()
-        print(f"rerun: serving at {url} (open it in a rerun viewer, or the web viewer printed above)", flush=True)
+        print(
+            f"rerun: serving at {url} (open it in a rerun viewer, or the web viewer printed above)",
+            flush=True,
+        )
     outputs = None
     if args.out is not None:
         from wallguard.outputs import RunOutputs
 
-        identity = {"command": "live", "sensor": args.sensor, "robot": args.robot, "params": params.name}
+        identity = {
+            "command": "live",
+            "sensor": args.sensor,
+            "robot": args.robot,
+            "params": params.name,
+        }
         outputs = RunOutputs(args.out, identity, len(params.layers), overwrite=args.overwrite)
         sinks.append(outputs)
     ticks: list[Any] = []
@@ -222,7 +272,9 @@ def run(args: argparse.Namespace) -> int:
     if report is not None and report.detail:
         summary["detail"] = report.detail
     if scene is not None and ticks and report is not None:
-        summary.update({k: v for k, v in closed_loop_summary(scene, ticks, report).items() if k not in summary})
+        summary.update(
+            {k: v for k, v in closed_loop_summary(scene, ticks, report).items() if k not in summary}
+        )
     if final_mode is not None:
         summary["robot_mode_at_exit"] = final_mode
     if outputs is not None and ticks and not interrupted:
@@ -231,6 +283,10 @@ def run(args: argparse.Namespace) -> int:
         outputs.finish({**summary, **summarise_files(outputs.partial, len(params.layers))})
     print(json.dumps(summary, indent=2, default=str))
     if interrupted:
-        print("wallguard live: interrupted; robot stopped" + (f", left in {final_mode}" if final_mode else ""), file=sys.stderr)
+        print(
+            "wallguard live: interrupted; robot stopped"
+            + (f", left in {final_mode}" if final_mode else ""),
+            file=sys.stderr,
+        )
         return 130
     return 0

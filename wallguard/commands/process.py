@@ -1,0 +1,282 @@
+"""``wallguard process SOURCE --out DIR``: a recording through the avoidance loop, offline.
+
+    wallguard process seq/corridor --out runs/corridor --rerun runs/corridor.rrd
+    wallguard process ../shared/data/real/d435_one_frame.bag --out runs/d435
+
+SOURCE is anything the ``datasets`` readers open (a TUM-layout sequence folder, a depth
+image or a folder of them, a RealSense ``.bag``, a ROS bag with scans, clouds or depth
+images). Every frame goes through the same loop as a live run, with the robot absent:
+its pose is the recording's own where it has one (rendered sequences, TUM ground
+truth), else fixed at the origin. Writes ``obstacles.jsonl``, ``commands.csv``,
+``latency.csv`` and ``summary.json`` (see :mod:`wallguard.outputs`), atomically, with
+checkpoints that ``--resume`` continues from.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import uuid
+from itertools import islice
+from pathlib import Path
+from typing import Any
+
+#: Write a checkpoint at least this often (frames) ...
+CHECKPOINT_FRAMES = 100
+#: ... and at least this often (seconds of processing).
+CHECKPOINT_SECONDS = 5.0
+
+
+def register(sub: Any) -> None:
+    from wallguard.commands.sim import add_model_arguments
+    from wallguard.operator import SPEC_HELP
+
+    parser = sub.add_parser(
+        "process",
+        help="run a recorded sequence through perception and the impedance model",
+        description=(
+            "Process a recording offline: per frame the obstacles (obstacles.jsonl), the forces, "
+            "corrected velocities and wheel speeds (commands.csv), the per-stage latency "
+            "(latency.csv), and summary.json. Files appear in --out only when the run is "
+            "complete; an interrupted run continues with --resume."
+        ),
+    )
+    parser.add_argument(
+        "source", help="TUM sequence folder, depth image(s), RealSense .bag, or ROS bag"
+    )
+    parser.add_argument("--out", required=True, type=Path, help="output folder")
+    add_model_arguments(parser)  # --params (default paper-exp2), --be, --layering, --damping
+    parser.add_argument(
+        "--nominal",
+        help=f"the operator's intent: {SPEC_HELP}, or recorded (the recording's own motion); "
+        "default: recorded where the recording has poses, else forward:0.2",
+    )
+    parser.add_argument(
+        "--sensor",
+        type=Path,
+        help="sensor description TOML overriding the recording's (e.g. to give the mount)",
+    )
+    parser.add_argument("--topic", help="ROS bag topic to read (default: the first usable one)")
+    parser.add_argument("--perception-params", type=Path, help="perception parameter TOML file")
+    parser.add_argument(
+        "--speed-limit", type=float, default=0.5, help="largest corrected speed, m/s (default 0.5)"
+    )
+    parser.add_argument(
+        "--rerun", type=Path, metavar="FILE.rrd", help="also record the run for the rerun viewer"
+    )
+    parser.add_argument(
+        "--resume", action="store_true", help="continue an interrupted run in --out"
+    )
+    parser.add_argument(
+        "--overwrite", action="store_true", help="replace a complete or interrupted run in --out"
+    )
+    parser.add_argument(
+        "--skip-bad",
+        action="store_true",
+        help="skip (and count) unreadable frames instead of failing",
+    )
+    parser.add_argument("--limit", type=int, help="process at most this many frames")
+    parser.add_argument(
+        "--checkpoint-every",
+        type=int,
+        default=CHECKPOINT_FRAMES,
+        help=f"frames between checkpoints (default {CHECKPOINT_FRAMES}; also every {CHECKPOINT_SECONDS:g} s)",
+    )
+    parser.set_defaults(handler=run)
+
+
+def open_recording(args: argparse.Namespace) -> Any:
+    """The ``datasets`` reader for SOURCE (with --sensor, --topic and --skip-bad)."""
+    from datasets.sources import open_source
+    from interfaces.sensor import SensorDescription
+
+    kwargs: dict[str, Any] = {"skip_bad": bool(args.skip_bad)}
+    if args.sensor is not None:
+        kwargs["sensor"] = SensorDescription.load(args.sensor)
+    if args.topic:
+        kwargs["topic"] = args.topic
+    return open_source(args.source, **kwargs)
+
+
+def _identity(args: argparse.Namespace, params: Any, recording_id: str) -> dict[str, Any]:
+    return {
+        "command": "process",
+        "source": str(Path(args.source).resolve()),
+        "params": params.to_dict(),
+        "nominal": args.nominal,
+        "sensor": str(args.sensor.resolve()) if args.sensor else None,
+        "topic": args.topic,
+        "perception_params": str(args.perception_params.resolve())
+        if args.perception_params
+        else None,
+        "speed_limit": args.speed_limit,
+        "limit": args.limit,
+        "rerun": str(args.rerun.resolve()) if args.rerun else None,
+        "recording_id": recording_id,
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from wallguard import rerun_log
+    from wallguard.commands.sim import resolve_model
+    from wallguard.loop import Loop, LoopParams
+    from wallguard.operator import operator_from_spec
+    from wallguard.outputs import PARTIAL, OutputError, RunOutputs, summarise_files
+    from wallguard.perceived import PipelinePerceiver
+    from wallguard.robots import RecordedRobot, RecordedVelocityOperator
+
+    if args.limit is not None and args.limit <= 0:
+        message = f"--limit must be a positive number of frames, got {args.limit!r}"
+        raise OutputError(message)
+    if args.checkpoint_every <= 0:
+        message = (
+            f"--checkpoint-every must be a positive number of frames, got {args.checkpoint_every!r}"
+        )
+        raise OutputError(message)
+    params = resolve_model(args, "paper-exp2")
+    # a resumed run keeps its rerun recording id, so the parts merge into one recording
+    recording_id = str(uuid.uuid4())
+    run_file = args.out / PARTIAL / "run.json"
+    if args.resume and run_file.exists():
+        try:
+            recording_id = json.loads(run_file.read_text(encoding="utf-8")).get(
+                "recording_id", recording_id
+            )
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            pass  # RunOutputs reports the broken file
+    outputs = RunOutputs(
+        args.out,
+        _identity(args, params, recording_id),
+        len(params.layers),
+        resume=args.resume,
+        overwrite=args.overwrite,
+    )
+    perception_params = None
+    if args.perception_params is not None:
+        from perception.params import PerceptionParams
+
+        perception_params = PerceptionParams.load(args.perception_params)
+    reader = open_recording(args)
+    recording = None
+    logger = None
+    started = time.perf_counter()
+    done = outputs.frames_done
+    try:
+        sensor = reader.sensor
+        if sensor is None:
+            message = f"{args.source}: the reader found no sensor description"
+            raise OutputError(message)
+        robot = RecordedRobot()
+        frames = iter(reader)
+        # the first frame tells whether the recording carries poses (for --nominal recorded)
+        first = next(frames, None)
+        if first is None:
+            message = f"{args.source}: no frames to process"
+            raise OutputError(message)
+        has_poses = robot.observe(first)
+        nominal = args.nominal or ("recorded" if has_poses else "forward:0.2")
+        if nominal == "recorded":
+            if not has_poses:
+                message = f"--nominal recorded: {args.source} carries no robot or camera poses"
+                raise OutputError(message)
+            operator: Any = RecordedVelocityOperator(robot)
+        else:
+            operator = operator_from_spec(nominal)
+        perceiver = PipelinePerceiver.for_sensor(sensor, perception_params)
+        settings = LoopParams(speed_limit=args.speed_limit)
+        loop = Loop(perceiver, params, operator, robot, settings=settings, sinks=[outputs])
+        if args.rerun is not None:
+            recording = rerun_log.to_file(outputs.rerun_part(), recording_id)
+            logger = rerun_log.RerunLogger(recording, params)
+            loop.sinks.append(logger)
+        state = outputs.loop_state()
+        if state is not None:
+            loop.restore(state["loop"])
+            if logger is not None and state.get("trajectory") is not None:
+                logger.restore_trajectory(state["trajectory"])
+        robot = loop.robot  # type: ignore[assignment]  # the restored RecordedRobot
+        remaining = None
+        try:
+            total = len(reader)
+        except TypeError:
+            total = None
+        if args.limit is not None:
+            total = min(total, args.limit) if total is not None else args.limit
+        if total is not None:
+            remaining = max(0, total - done)
+        stream: Any = _chain_first(first, frames)
+        if done:
+            stream = islice(stream, done, None)  # frames written by earlier sessions
+        if remaining is not None:
+            stream = islice(stream, remaining)
+        last_checkpoint = time.perf_counter()
+        since = 0
+        with tqdm(
+            total=total,
+            initial=done,
+            unit=" frames",
+            dynamic_ncols=True,
+            disable=None,
+            file=sys.stderr,
+        ) as bar:
+            for frame in stream:
+                robot.observe(frame)
+                loop.tick(frame)
+                done += 1
+                since += 1
+                bar.update(1)
+                now = time.perf_counter()
+                if since >= args.checkpoint_every or now - last_checkpoint >= CHECKPOINT_SECONDS:
+                    outputs.save_checkpoint(done, _checkpoint(loop, logger), rerun=recording)
+                    last_checkpoint = now
+                    since = 0
+        outputs.save_checkpoint(done, _checkpoint(loop, logger), rerun=recording)
+        if logger is not None:
+            logger.close()
+            logger = None
+        outputs.close()
+        skipped = getattr(reader, "skipped", [])
+        summary: dict[str, Any] = {
+            "source": str(args.source),
+            "reader": getattr(reader, "kind", type(reader).__name__),
+            "sensor": sensor.name or sensor.kind,
+            "params": params.name,
+            "nominal": nominal,
+            "robot_poses": "recorded" if has_poses else "fixed at the origin",
+            "sessions": outputs.sessions,
+            "skipped_frames": len(skipped),
+            "skipped": [str(s) for s in skipped[:20]],
+            "wall_time_s": time.perf_counter() - started,
+        }
+        summary.update(summarise_files(outputs.partial, len(params.layers)))
+        paths = outputs.finish(summary, rerun_target=args.rerun, recording_id=recording_id)
+    except BaseException:
+        # leave .partial as it is (the last checkpoint stays valid) and close what is open
+        if logger is not None:
+            logger.flush()
+        outputs.close()
+        raise
+    finally:
+        reader.close()
+    print(
+        json.dumps({k: v for k, v in summary.items() if k != "latency_ms"}, indent=2, default=str)
+    )
+    shown = ", ".join(str(p) for p in paths.values())
+    print(f"wrote {shown}" + (f" and {args.rerun}" if args.rerun else ""), file=sys.stderr)
+    return 0
+
+
+def _chain_first(first: Any, rest: Any) -> Any:
+    yield first
+    yield from rest
+
+
+def _checkpoint(loop: Any, logger: Any) -> dict[str, Any]:
+    return {
+        "loop": loop.checkpoint(),
+        "trajectory": logger.trajectory_state() if logger is not None else None,
+    }
