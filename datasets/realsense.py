@@ -1,0 +1,323 @@
+"""Intel RealSense recordings (``.bag``, and ``.db3`` from librealsense 2.58+) through
+pyrealsense2, played back as fast as they can be read (not in real time).
+
+Frames come from the playback device's depth sensor through a callback that blocks
+while the reader is behind, so no frame is dropped (a ``pipeline`` would drop frames
+whose timestamps lie close together, and a full frame queue drops silently).
+
+:func:`record_depth` writes a RealSense ``.db3`` from depth images through a
+``software_device`` and the librealsense recorder: the same files a camera would give,
+for tests and for handing synthetic sequences to RealSense tools.
+"""
+
+from __future__ import annotations
+
+import math
+import queue
+import threading
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from datasets.errors import RecordingError
+from datasets.source import FrameSource
+from interfaces.frames import DepthFrame, Frame
+from interfaces.sensor import Intrinsics, Mount, SensorDescription
+
+#: Seconds to wait for the next frame before asking whether playback has ended.
+_POLL_S = 0.2
+#: Seconds without a frame while playback claims to run before giving up.
+_STALL_S = 10.0
+
+
+def _rs() -> Any:
+    try:
+        import pyrealsense2 as rs
+    except ImportError as exc:  # pragma: no cover - aarch64 without wheels
+        message = "reading RealSense recordings needs pyrealsense2 (x86_64 wheels on PyPI)"
+        raise RecordingError(message) from exc
+    return rs
+
+
+def _depth_scale(units: float) -> float:
+    """Raw units per metre from librealsense's metres per unit (0.001 -> 1000.0)."""
+    scale = 1.0 / units
+    return float(f"{scale:.6g}")
+
+
+class RealSenseBag(FrameSource):
+    """Depth frames of a RealSense recording.
+
+    Args:
+        path: the ``.bag`` or ``.db3`` file.
+        mount: where the camera sat on the robot (recordings do not say); without it
+            the sensor description has ``ground = "auto"``.
+        min_range, max_range: metres, for the sensor description.
+        skip_bad: skip and count undecodable frames instead of raising.
+
+    Each frame's ``timestamp`` is the camera's frame timestamp in seconds; ``meta``
+    holds ``frame_number``, ``timestamp_domain`` and ``file``.
+    """
+
+    kind = "realsense"
+
+    def __init__(
+        self,
+        path: str | Path,
+        mount: Mount | None = None,
+        min_range: float = 0.1,
+        max_range: float = 10.0,
+        skip_bad: bool = False,
+    ) -> None:
+        p = Path(path)
+        super().__init__(str(p), skip_bad)
+        if not p.is_file():
+            message = f"RealSense recording not found: {str(p)!r}"
+            raise FileNotFoundError(message)
+        self.file = p
+        self.mount = mount
+        self.min_range = min_range
+        self.max_range = max_range
+        self._sensor: SensorDescription | None = None
+        self._probe()
+
+    def _open(self) -> tuple[Any, Any, Any, Any, Any]:
+        """(context, device, playback, depth sensor, z16 depth profile) of a new playback."""
+        rs = _rs()
+        context = rs.context()
+        try:
+            device = context.load_device(str(self.file))
+        except RuntimeError as exc:
+            message = f"{self.file}: librealsense cannot open it as a recording ({exc})"
+            raise RecordingError(message) from exc
+        playback = device.as_playback()
+        playback.set_real_time(False)
+        for sensor in device.query_sensors():
+            if not sensor.is_depth_sensor():
+                continue
+            for profile in sensor.get_stream_profiles():
+                if profile.stream_type() == rs.stream.depth and profile.format() == rs.format.z16:
+                    return context, device, playback, sensor, profile
+        names = [s.get_info(rs.camera_info.name) for s in device.query_sensors()]
+        message = f"{self.file}: no z16 depth stream in this recording (sensors: {names!r})"
+        raise RecordingError(message)
+
+    def _probe(self) -> None:
+        rs = _rs()
+        _context, device, _, sensor, profile = self._open()
+        intr = profile.as_video_stream_profile().get_intrinsics()
+        units = (
+            sensor.get_option(rs.option.depth_units)
+            if sensor.supports(rs.option.depth_units)
+            else 0.001
+        )
+        try:
+            name = device.get_info(rs.camera_info.name)
+        except RuntimeError:
+            name = "RealSense"
+        self.distortion = (str(intr.model), tuple(float(c) for c in intr.coeffs))
+        self._sensor = SensorDescription(
+            kind="depth",
+            intrinsics=Intrinsics(
+                int(intr.width), int(intr.height), intr.fx, intr.fy, intr.ppx, intr.ppy
+            ),
+            depth_scale=_depth_scale(units),
+            min_range=self.min_range,
+            max_range=self.max_range,
+            mount=self.mount,
+            ground="known" if self.mount is not None else "auto",
+            name=name,
+        )
+        self.fps = int(profile.fps())
+
+    @property
+    def sensor(self) -> SensorDescription:
+        assert self._sensor is not None
+        return self._sensor
+
+    def _frames(self) -> Iterator[Frame]:
+        rs = _rs()
+        context, device, playback, sensor, profile = self._open()
+        frames: queue.Queue[tuple[float, int, str, npt.NDArray[np.uint16] | None, str]] = (
+            queue.Queue(maxsize=4)
+        )
+        closing = threading.Event()
+
+        def on_frame(frame: Any) -> None:
+            # runs on librealsense's thread; blocking here holds playback back
+            item: tuple[float, int, str, npt.NDArray[np.uint16] | None, str]
+            try:
+                depth = frame.as_depth_frame()
+                item = (
+                    float(depth.get_timestamp()) / 1000.0,
+                    int(depth.get_frame_number()),
+                    str(depth.get_frame_timestamp_domain()),
+                    np.array(np.asanyarray(depth.get_data()), dtype=np.uint16, copy=True),
+                    "",
+                )
+            except RuntimeError as exc:
+                item = (math.nan, -1, "", None, str(exc))
+            while not closing.is_set():
+                try:
+                    frames.put(item, timeout=_POLL_S)
+                    return
+                except queue.Full:
+                    continue
+
+        sensor.open(profile)
+        sensor.start(on_frame)
+        index = 0
+        waited = 0.0
+        try:
+            while True:
+                try:
+                    stamp, number, domain, data, error = frames.get(timeout=_POLL_S)
+                except queue.Empty:
+                    if playback.current_status() == rs.playback_status.stopped:
+                        break
+                    waited += _POLL_S
+                    if waited > _STALL_S:
+                        message = (
+                            f"{self.file}: playback stalled ({_STALL_S:.0f} s without a frame)"
+                        )
+                        raise RecordingError(message) from None
+                    continue
+                waited = 0.0
+                if data is None:
+                    self._bad(
+                        f"{self.file} frame {index}", f"librealsense could not decode it ({error})"
+                    )
+                    index += 1
+                    continue
+                intr = self.sensor.intrinsics
+                assert intr is not None
+                if data.shape != (intr.height, intr.width):
+                    self._bad(
+                        f"{self.file} frame {number}",
+                        f"depth is {data.shape}, the stream is {(intr.height, intr.width)}",
+                    )
+                    index += 1
+                    continue
+                meta = {
+                    "file": str(self.file),
+                    "frame_number": number,
+                    "timestamp_domain": domain,
+                    "source": self.kind,
+                }
+                yield DepthFrame(
+                    timestamp=stamp, depth=data, sensor=self.sensor, index=index, meta=meta
+                )
+                index += 1
+        finally:
+            closing.set()
+            while True:
+                try:
+                    frames.get_nowait()
+                except queue.Empty:
+                    break
+            try:
+                sensor.stop()
+                sensor.close()
+            except RuntimeError:
+                pass
+            del context, device, playback
+
+
+def record_depth(
+    path: str | Path,
+    frames: Iterable[tuple[float, npt.NDArray[np.uint16]]],
+    intrinsics: Intrinsics,
+    depth_units: float = 0.001,
+    fps: int = 30,
+    name: str = "WallGuard synthetic camera",
+) -> int:
+    """Record depth images as a RealSense ``.db3`` through a ``software_device``.
+
+    Args:
+        path: output file; must end in ``.db3`` (pyrealsense2 >= 2.58 records only
+            ROS 2 bags). Written to a temporary name first, then renamed.
+        frames: (timestamp seconds, (H, W) uint16 raw depth) in time order.
+        intrinsics: of the images.
+        depth_units: metres per raw unit.
+        fps: the nominal frame rate stored in the stream profile.
+
+    Returns:
+        The number of frames recorded.
+    """
+    rs = _rs()
+    out = Path(path)
+    if out.suffix != ".db3":
+        message = f"{out}: a RealSense recording written by pyrealsense2 must end in .db3"
+        raise RecordingError(message)
+    tmp = out.with_name(f".{out.stem}.partial.db3")
+    tmp.unlink(missing_ok=True)
+    device = rs.software_device()
+    device.register_info(rs.camera_info.name, name)
+    device.register_info(rs.camera_info.serial_number, "0")
+    depth_sensor = device.add_sensor("Depth")
+    stream_intrinsics = rs.intrinsics()
+    stream_intrinsics.width = intrinsics.width
+    stream_intrinsics.height = intrinsics.height
+    stream_intrinsics.fx = intrinsics.fx
+    stream_intrinsics.fy = intrinsics.fy
+    stream_intrinsics.ppx = intrinsics.cx
+    stream_intrinsics.ppy = intrinsics.cy
+    stream_intrinsics.model = rs.distortion.none
+    stream_intrinsics.coeffs = [0.0] * 5
+    stream = rs.video_stream()
+    stream.type = rs.stream.depth
+    stream.index = 0
+    stream.uid = 0
+    stream.width = intrinsics.width
+    stream.height = intrinsics.height
+    stream.fps = fps
+    stream.bpp = 2
+    stream.fmt = rs.format.z16
+    stream.intrinsics = stream_intrinsics
+    profile = depth_sensor.add_video_stream(stream)
+    depth_sensor.add_read_only_option(rs.option.depth_units, depth_units)
+    recorder = rs.recorder(str(tmp), device)
+    recording_sensor = recorder.query_sensors()[0]
+    echo = rs.frame_queue(4)
+    count = 0
+    try:
+        recording_sensor.open(profile)
+        recording_sensor.start(echo)
+        for stamp, depth in frames:
+            image = np.ascontiguousarray(depth, dtype=np.uint16)
+            if image.shape != (intrinsics.height, intrinsics.width):
+                message = f"frame {count}: depth is {image.shape}, expected {(intrinsics.height, intrinsics.width)}"
+                raise RecordingError(message)
+            frame = rs.software_video_frame()
+            frame.pixels = image
+            frame.stride = 2 * intrinsics.width
+            frame.bpp = 2
+            frame.timestamp = stamp * 1000.0
+            frame.domain = rs.timestamp_domain.system_time
+            # frame numbers start at 1: playback drops a frame numbered 0
+            frame.frame_number = count + 1
+            frame.profile = profile.as_video_stream_profile()
+            depth_sensor.on_video_frame(frame)
+            # wait until the recorder has seen it: pushing faster loses frames in playback
+            echo.wait_for_frame(5000)
+            count += 1
+        recording_sensor.stop()
+        recording_sensor.close()
+    except BaseException:
+        del recording_sensor, recorder
+        tmp.unlink(missing_ok=True)
+        raise
+    del recording_sensor, recorder  # closes the file
+    tmp.replace(out)
+    return count
+
+
+def is_realsense_recording(topics: Iterable[str]) -> bool:
+    """Whether a bag's topics are those of a RealSense recording."""
+    return any(t.startswith("/device_0/") for t in topics)
+
+
+__all__ = ["RealSenseBag", "is_realsense_recording", "record_depth"]
