@@ -1,0 +1,712 @@
+"""The perception pipeline: one sensor frame in, tracked obstacles out, with stage timings.
+
+Stages (``PerceptionResult.timings`` keys, seconds, measured with ``time.perf_counter_ns``):
+
+``ground``
+    ``ground = "auto"``: sample a sparse subset of the frame, check the kept floor plane
+    on it and re-estimate it by RANSAC when it drifted (:mod:`perception.ground`);
+    ``"known"``: nothing to do (the floor is z = 0 of the stated base frame).
+``deproject``
+    one compiled pass over every pixel (point of a cloud, beam of a scan): deprojection
+    with the precomputed rays, range limits, the transform to the (levelled) base frame,
+    the height band (ground removal) and the cell key (:func:`perception.grid.depth_cells`).
+``voxel``
+    per-cell point counts and the obstacle points gathered (:func:`perception.grid.compact_depth`).
+``cluster``
+    minimum-support filter, connected components, per-cluster geometry
+    (:mod:`perception.clusters`).
+``track``
+    association and Kalman filtering (:mod:`perception.tracking`).
+``total``
+    the whole :meth:`Pipeline.process` call, validation included.
+
+For clouds, ``deproject`` covers range limits, transform, band and binning in one pass and
+``voxel`` is empty; for scans likewise, after turning ranges into points.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+import numba
+import numpy as np
+import numpy.typing as npt
+
+from interfaces.frames import CloudFrame, DepthFrame, ScanFrame
+from interfaces.obstacle import Obstacle
+from interfaces.sensor import OPTICAL2BODY, SensorDescription
+from perception import grid as grid_mod
+from perception.camera import check_depth, check_intrinsics_fit, rays_for
+from perception.clusters import Clusters, cluster
+from perception.errors import FrameError
+from perception.grid import GridSpec
+from perception.ground import GroundEstimator, GroundStatus
+from perception.mount import BASE_FLOOR, Plane, level_transform, stated_body2base
+from perception.params import PerceptionParams
+from perception.scan import scan_points
+from perception.tracking import Tracker
+
+STAGES = ("ground", "deproject", "voxel", "cluster", "track")
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class _Geometry:
+    """What a depth frame's passes need from its floor plane."""
+
+    body2base: npt.NDArray[np.float64]
+    m: npt.NDArray[np.float32]  # (3, 4) optical -> base
+    spec: GridSpec
+    band: tuple[float, float]
+
+
+class _LazyPoints:
+    """Computes a frame's full point cloud and per-point labels on first request."""
+
+    __slots__ = ("_compute", "_labels", "_points")
+
+    def __init__(self, compute: Any) -> None:
+        self._compute = compute
+        self._points: npt.NDArray[np.float32] | None = None
+        self._labels: npt.NDArray[np.int32] | None = None
+
+    def get(self) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int32]]:
+        if self._points is None or self._labels is None:
+            self._points, self._labels = self._compute()
+            self._compute = None
+        return self._points, self._labels
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class PerceptionResult:
+    """What one frame gave.
+
+    Attributes:
+        obstacles: confirmed tracks, robot base frame, nearest first; ``id`` stable across
+            frames, ``velocity`` from the Kalman filter.
+        clusters: this frame's clusters before tracking (:class:`perception.clusters.Clusters`;
+            ``detections`` gives them as obstacles).
+        timings: seconds per stage (see :data:`STAGES`) plus ``total``.
+        ground_plane: (a, b, c, d) floor plane in the *stated* frame (the sensor
+            description's base frame; the sensor body frame without a mount); unit
+            normal up, ``a x + b y + c z + d`` is the height above it. (0, 0, 1, 0) for
+            ``ground = "known"``; None when no floor is known.
+        ground_status: how the floor was obtained (:data:`perception.ground.GroundStatus`).
+        body2base: (4, 4) float64 sensor body frame -> the base frame of the outputs. For
+            ``ground = "auto"`` the stated base frame is levelled on the estimated floor
+            (z = height above it; heading and x, y origin kept), so this is the
+            effective, corrected mount.
+        timestamp, index: the frame's.
+        n_valid: points (pixels) with data within the range limits.
+        n_obstacle_points: points within the height band (before the support filters).
+    """
+
+    obstacles: tuple[Obstacle, ...]
+    clusters: Clusters
+    timings: dict[str, float]
+    ground_plane: Plane | None
+    ground_status: GroundStatus
+    body2base: npt.NDArray[np.float64]
+    timestamp: float
+    index: int
+    n_valid: int
+    n_obstacle_points: int
+    _lazy: _LazyPoints = field(repr=False)
+
+    @property
+    def detections(self) -> tuple[Obstacle, ...]:
+        """This frame's clusters before tracking as obstacles (id = index, velocity 0),
+        nearest first."""
+        return self.clusters.detections
+
+    @property
+    def points_base(self) -> npt.NDArray[np.float32]:
+        """(N, 3) float32 every valid point of the frame, metres, base frame (computed on
+        first access from the frame's array, which must not have changed since)."""
+        return self._lazy.get()[0]
+
+    @property
+    def point_labels(self) -> npt.NDArray[np.int32]:
+        """(N,) int32 index into :attr:`detections` of each point of :attr:`points_base`,
+        -1 for floor, overhead and unsupported points."""
+        return self._lazy.get()[1]
+
+
+def _label_points(
+    points: npt.NDArray[np.float32], clusters: Clusters, hmin: float, hmax: float
+) -> npt.NDArray[np.int32]:
+    keys = clusters.spec.keys(points[:, :2])
+    in_band = (points[:, 2] >= hmin) & (points[:, 2] <= hmax) & (keys >= 0)
+    labels = np.full(points.shape[0], -1, dtype=np.int32)
+    per_cell = clusters.cell_detection()
+    labels[in_band] = per_cell[keys[in_band]]
+    return labels
+
+
+def _sensor_difference(a: SensorDescription, b: SensorDescription) -> str:
+    names = [f.name for f in fields(a) if getattr(a, f.name) != getattr(b, f.name)]
+    return ", ".join(names)
+
+
+class Pipeline:
+    """Frames of one sensor -> tracked obstacles.
+
+    Holds the state that lives across frames: the precomputed rays, the reusable
+    buffers, the kept floor plane (``ground = "auto"``) and the tracks. One instance per
+    sensor stream; not thread-safe.
+    """
+
+    def __init__(self, sensor: SensorDescription, params: PerceptionParams | None = None) -> None:
+        if not isinstance(sensor, SensorDescription):
+            message = f"Pipeline needs a SensorDescription, got {type(sensor).__name__}"
+            raise FrameError(message)
+        self.sensor = sensor
+        self.params = params if params is not None else PerceptionParams()
+        if sensor.intrinsics is not None:
+            check_intrinsics_fit(sensor.intrinsics, f"sensor {sensor.name or sensor.kind!r}")
+        self._stated = stated_body2base(sensor)
+        self._auto = sensor.ground == "auto" and sensor.kind != "scan"
+        self._ground = GroundEstimator(sensor, self.params.ground) if self._auto else None
+        self.tracker = Tracker(self.params.tracking)
+        self._grid_cache: dict[bytes, GridSpec] = {}
+        self._geometry_cache: dict[tuple[Plane | None, str], _Geometry] = {}
+        self._buffers: dict[str, npt.NDArray[Any]] = {}
+        self._n_threads = numba.get_num_threads()
+        if self.params.threads:
+            self._n_threads = min(self._n_threads, self.params.threads)
+        # Bands of rows handed to the threads one by one (several per thread, for balance).
+        self._n_blocks = 1 if self._n_threads == 1 else 4 * self._n_threads
+
+    def reset(self) -> None:
+        """Forget the floor plane and the tracks (start of a new sequence)."""
+        if self._ground is not None:
+            self._ground.reset()
+        self.tracker.reset()
+
+    # -- public ------------------------------------------------------------------------
+
+    def process(
+        self,
+        frame: DepthFrame | CloudFrame | ScanFrame,
+        base_motion: tuple[float, float, float] | None = None,
+    ) -> PerceptionResult:
+        """Turn one frame into obstacles.
+
+        Args:
+            frame: a depth image, a point cloud or a range scan of this pipeline's sensor.
+            base_motion: (dx, dy, dtheta) pose of the robot base at this frame in the base
+                frame of the previous frame (odometry), or None; with it, tracked
+                velocities are over the ground, without it relative to the robot.
+        """
+        t_start = time.perf_counter_ns()
+        if isinstance(frame, DepthFrame):
+            self._check_sensor(frame.sensor, "depth")
+            result = self._depth(frame, t_start, base_motion)
+        elif isinstance(frame, CloudFrame):
+            self._check_sensor(frame.sensor, "cloud")
+            result = self._cloud(frame, t_start, base_motion)
+        elif isinstance(frame, ScanFrame):
+            self._check_sensor(frame.sensor, "scan")
+            result = self._scan(frame, t_start, base_motion)
+        else:
+            message = f"expected a DepthFrame, CloudFrame or ScanFrame, got {type(frame).__name__}"
+            raise FrameError(message)
+        return result
+
+    # -- helpers -----------------------------------------------------------------------
+
+    def _check_sensor(self, sensor: SensorDescription, kind: str) -> None:
+        if self.sensor.kind != kind:
+            message = f"a {kind} frame was given to a pipeline for a {self.sensor.kind!r} sensor"
+            raise FrameError(message)
+        if sensor is not self.sensor and sensor != self.sensor:
+            message = (
+                "the frame's sensor description differs from the pipeline's in: "
+                f"{_sensor_difference(sensor, self.sensor)}"
+            )
+            raise FrameError(message)
+
+    def _buffer(self, name: str, shape: tuple[int, ...], dtype: type) -> npt.NDArray[Any]:
+        buf = self._buffers.get(name)
+        if buf is None or buf.shape != shape:
+            buf = np.empty(shape, dtype=dtype)
+            self._buffers[name] = buf
+        return buf
+
+    def _band(self, status: GroundStatus) -> tuple[float, float]:
+        if status == "none":
+            return (-math.inf, math.inf)
+        return (self.params.min_height, self.params.max_height)
+
+    def _ground_step(
+        self, samples_stated: npt.NDArray[np.float64]
+    ) -> tuple[Plane | None, GroundStatus]:
+        """The floor plane (stated frame) and its status for this frame."""
+        if self._ground is None:
+            return BASE_FLOOR, "known"
+        update = self._ground.update(samples_stated)
+        return update.plane, update.status
+
+    def _body2base(self, plane: Plane | None) -> npt.NDArray[np.float64]:
+        """Sensor body -> output base frame: the stated mount, levelled on the floor."""
+        if self._ground is None or plane is None:
+            return self._stated
+        return level_transform(plane) @ self._stated
+
+    def _finish(
+        self,
+        frame: DepthFrame | CloudFrame | ScanFrame,
+        clusters: Clusters,
+        base_motion: tuple[float, float, float] | None,
+        marks: list[int],
+        body2base: npt.NDArray[np.float64],
+        plane: Plane | None,
+        status: GroundStatus,
+        n_valid: int,
+        n_candidates: int,
+        lazy: _LazyPoints,
+    ) -> PerceptionResult:
+        timestamp = float(frame.timestamp)
+        obstacles = self.tracker.update_geometry(clusters.geometry, timestamp, base_motion)
+        marks.append(time.perf_counter_ns())
+        timings = {name: (marks[i + 1] - marks[i]) * 1e-9 for i, name in enumerate(STAGES)}
+        timings["total"] = (marks[-1] - marks[0]) * 1e-9
+        return PerceptionResult(
+            obstacles=obstacles,
+            clusters=clusters,
+            timings=timings,
+            ground_plane=plane,
+            ground_status=status,
+            body2base=body2base,
+            timestamp=timestamp,
+            index=int(frame.index),
+            n_valid=n_valid,
+            n_obstacle_points=n_candidates,
+            _lazy=lazy,
+        )
+
+    def _bin_buffers(
+        self, spec: GridSpec, n_blocks: int
+    ) -> tuple[npt.NDArray[np.int32], npt.NDArray[np.float32], npt.NDArray[np.int32]]:
+        """Zeroed per-block cell counts, and the cell-statistics and touched-key scratch."""
+        count = self._buffer("count", (n_blocks, spec.size), np.int32)
+        count.fill(0)
+        cells = self._buffer("cells", (n_blocks, spec.size, grid_mod.N_CELL_STATS), np.float32)
+        touched = self._buffer("touched", (n_blocks, spec.size), np.int32)
+        return count, cells, touched
+
+    def _slot(self, spec: GridSpec) -> npt.NDArray[np.int32]:
+        slot = self._buffers.get("slot")
+        if slot is None or slot.shape != (spec.size,):
+            slot = np.full(spec.size, -1, dtype=np.int32)
+            self._buffers["slot"] = slot
+        return slot
+
+    def _cluster(
+        self,
+        bins: tuple[npt.NDArray[np.int32], npt.NDArray[np.float32], npt.NDArray[np.int32]],
+        n_touched: int,
+        spec: GridSpec,
+        *,
+        min_cell_points: int,
+        min_cluster_points: int,
+    ) -> Clusters:
+        p = self.params
+        count, cells, touched = bins
+        return cluster(
+            cells[0],
+            count[0],
+            touched[0],
+            n_touched,
+            spec,
+            self._slot(spec),
+            min_cell_points=min_cell_points,
+            min_cluster_points=min_cluster_points,
+            min_cluster_cells=p.min_cluster_cells,
+            connectivity=p.connectivity,
+        )
+
+    # -- depth images ------------------------------------------------------------------
+
+    def _depth(
+        self, frame: DepthFrame, t_start: int, base_motion: tuple[float, float, float] | None
+    ) -> PerceptionResult:
+        sensor = self.sensor
+        intr = sensor.intrinsics
+        assert intr is not None
+        p = self.params
+        depth = check_depth(frame.depth, intr, f"depth frame {frame.index}")
+        stride = p.stride
+        view = depth[::stride, ::stride] if stride > 1 else depth
+        rays = rays_for(intr, stride)
+        inv_scale = 1.0 / sensor.depth_scale if depth.dtype == np.uint16 else 1.0
+        zmin, zmax = sensor.min_range, sensor.max_range
+        marks = [t_start]
+
+        # ground
+        if self._auto:
+            plane, status = self._ground_step(self._depth_samples(view, rays, inv_scale))
+        else:
+            plane, status = BASE_FLOOR, "known"
+        geo = self._depth_geometry(plane, status, rays)
+        m, spec = geo.m, geo.spec
+        hmin, hmax = geo.band
+        marks.append(time.perf_counter_ns())
+
+        # deproject: range, transform, band and cell keys in one pass
+        keys_img = self._buffer("keys_img", view.shape, np.int32)
+        row_count = self._buffer("row_count", (view.shape[0],), np.int32)
+        bins = self._bin_buffers(spec, self._n_threads)
+        with grid_mod.parallel_bands(self._n_threads):
+            n_valid = grid_mod.depth_cells(
+                view,
+                inv_scale,
+                zmin,
+                zmax,
+                rays.ray_x,
+                rays.ray_y,
+                m,
+                hmin,
+                hmax,
+                spec.x0,
+                spec.y0,
+                1.0 / spec.cell,
+                spec.nx,
+                spec.ny,
+                keys_img,
+                row_count,
+                self._n_blocks,
+            )
+            marks.append(time.perf_counter_ns())
+
+            # voxel: per-cell counts and statistics of the obstacle points
+            n_touched = grid_mod.depth_cell_stats(
+                view,
+                keys_img,
+                row_count,
+                inv_scale,
+                rays.ray_x,
+                rays.ray_y,
+                m,
+                *bins,
+                self._n_blocks,
+            )
+        n = int(bins[0][0, bins[2][0, :n_touched]].sum())
+        marks.append(time.perf_counter_ns())
+
+        clusters = self._cluster(
+            bins,
+            n_touched,
+            spec,
+            min_cell_points=p.min_cell_points,
+            min_cluster_points=p.min_cluster_points,
+        )
+        marks.append(time.perf_counter_ns())
+
+        def compute() -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int32]]:
+            out = np.empty((view.size, 3), dtype=np.float32)
+            k = grid_mod.all_depth_points(
+                view, inv_scale, zmin, zmax, rays.ray_x, rays.ray_y, m, out
+            )
+            pts = out[:k].copy()
+            return pts, _label_points(pts, clusters, hmin, hmax)
+
+        return self._finish(
+            frame,
+            clusters,
+            base_motion,
+            marks,
+            geo.body2base,
+            plane,
+            status,
+            int(n_valid),
+            int(n),
+            _LazyPoints(compute),
+        )
+
+    def _depth_geometry(self, plane: Plane | None, status: GroundStatus, rays: Any) -> _Geometry:
+        """The transform, grid and band of a floor plane (cached: the plane is kept for
+        many frames, and for ``ground = "known"`` forever)."""
+        key = (plane, status)
+        geo = self._geometry_cache.get(key)
+        if geo is None:
+            if len(self._geometry_cache) > 64:
+                self._geometry_cache.clear()
+            body2base = self._body2base(plane)
+            optical2base = body2base.copy()
+            optical2base[:3, :3] = body2base[:3, :3] @ OPTICAL2BODY
+            zmin = max(self.sensor.min_range, 1e-3)
+            spec = grid_mod.frustum_grid(
+                rays.ray_x,
+                rays.ray_y,
+                optical2base,
+                zmin,
+                self.sensor.max_range,
+                self.params.voxel_size,
+                self.params.max_grid_cells,
+            )
+            geo = _Geometry(
+                body2base,
+                np.ascontiguousarray(optical2base[:3], dtype=np.float32),
+                spec,
+                self._band(status),
+            )
+            self._geometry_cache[key] = geo
+        return geo
+
+    def _depth_samples(
+        self, view: npt.NDArray[Any], rays: Any, inv_scale: float
+    ) -> npt.NDArray[np.float64]:
+        """(N, 3) float64 valid sample points on a sparse pixel lattice, stated frame."""
+        h, w = view.shape
+        step = max(1, math.floor(math.sqrt(h * w / self.params.ground.samples)))
+        sub = view[step // 2 :: step, step // 2 :: step]
+        z = sub.astype(np.float64) * inv_scale
+        ok = np.isfinite(z) & (z > 0) & (z >= self.sensor.min_range) & (z <= self.sensor.max_range)
+        vv, uu = np.nonzero(ok)
+        zz = z[vv, uu]
+        rx = rays.ray_x[step // 2 :: step][uu].astype(np.float64)
+        ry = rays.ray_y[step // 2 :: step][vv].astype(np.float64)
+        pts_opt = np.stack([rx * zz, ry * zz, zz], axis=1)
+        rot = self._stated[:3, :3] @ OPTICAL2BODY
+        return pts_opt @ rot.T + self._stated[:3, 3]
+
+    # -- point clouds ------------------------------------------------------------------
+
+    def _cloud(
+        self, frame: CloudFrame, t_start: int, base_motion: tuple[float, float, float] | None
+    ) -> PerceptionResult:
+        points = check_cloud(frame.points, f"cloud frame {frame.index}")
+        optical = frame.meta.get("frame") == "optical"
+        sensor2body = np.eye(4)
+        if optical:
+            sensor2body[:3, :3] = OPTICAL2BODY
+        marks = [t_start]
+        if self._auto:
+            step = max(1, points.shape[0] // self.params.ground.samples)
+            sub = points[::step].astype(np.float64)
+            r = np.linalg.norm(sub, axis=1)
+            sub = sub[np.isfinite(r) & (r >= self.sensor.min_range) & (r <= self.sensor.max_range)]
+            s2stated = self._stated @ sensor2body
+            plane, status = self._ground_step(sub @ s2stated[:3, :3].T + s2stated[:3, 3])
+        else:
+            plane, status = BASE_FLOOR, "known"
+        body2base = self._body2base(plane)
+        sensor2base = body2base @ sensor2body
+        hmin, hmax = self._band(status)
+        spec = self._round_grid(sensor2base[:3, 3], self.sensor.max_range)
+        marks.append(time.perf_counter_ns())
+        return self._points_path(
+            frame,
+            points,
+            sensor2base,
+            self.sensor.min_range,
+            self.sensor.max_range,
+            hmin,
+            hmax,
+            spec,
+            marks,
+            base_motion,
+            body2base,
+            plane,
+            status,
+            min_cell_points=self.params.min_cell_points,
+            min_cluster_points=self.params.min_cluster_points,
+        )
+
+    def _round_grid(self, origin: npt.NDArray[np.float64], radius: float) -> GridSpec:
+        key = origin.tobytes() + np.float64(radius).tobytes()
+        spec = self._grid_cache.get(key)
+        if spec is None:
+            if len(self._grid_cache) > 64:
+                self._grid_cache.clear()
+            spec = GridSpec.covering(
+                float(origin[0]) - radius,
+                float(origin[0]) + radius,
+                float(origin[1]) - radius,
+                float(origin[1]) + radius,
+                self.params.voxel_size,
+                self.params.max_grid_cells,
+            )
+            self._grid_cache[key] = spec
+        return spec
+
+    def _points_path(
+        self,
+        frame: CloudFrame | ScanFrame,
+        points: npt.NDArray[np.floating],
+        sensor2base: npt.NDArray[np.float64],
+        rmin: float,
+        rmax: float,
+        hmin: float,
+        hmax: float,
+        spec: GridSpec,
+        marks: list[int],
+        base_motion: tuple[float, float, float] | None,
+        body2base: npt.NDArray[np.float64],
+        plane: Plane | None,
+        status: GroundStatus,
+        *,
+        min_cell_points: int,
+        min_cluster_points: int,
+    ) -> PerceptionResult:
+        m = np.ascontiguousarray(sensor2base[:3], dtype=np.float64)
+        bins = self._bin_buffers(spec, 1)
+        n_valid, n, n_touched = grid_mod.cloud_cell_stats(
+            points,
+            m,
+            rmin,
+            rmax,
+            hmin,
+            hmax,
+            spec.x0,
+            spec.y0,
+            1.0 / spec.cell,
+            spec.nx,
+            spec.ny,
+            bins[0][0],
+            bins[1][0],
+            bins[2][0],
+        )
+        marks.append(time.perf_counter_ns())
+        marks.append(time.perf_counter_ns())  # voxel: binned in the same pass
+        clusters = self._cluster(
+            bins,
+            n_touched,
+            spec,
+            min_cell_points=min_cell_points,
+            min_cluster_points=min_cluster_points,
+        )
+        marks.append(time.perf_counter_ns())
+
+        def compute() -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int32]]:
+            p = np.asarray(points, dtype=np.float64)
+            r = np.linalg.norm(p, axis=1)
+            valid = np.isfinite(r) & (r >= rmin) & (r <= rmax)
+            pts = (p[valid] @ m[:, :3].T + m[:, 3]).astype(np.float32)
+            return pts, _label_points(pts, clusters, hmin, hmax)
+
+        return self._finish(
+            frame,
+            clusters,
+            base_motion,
+            marks,
+            body2base,
+            plane,
+            status,
+            int(n_valid),
+            int(n),
+            _LazyPoints(compute),
+        )
+
+    # -- scans -------------------------------------------------------------------------
+
+    def _scan(
+        self, frame: ScanFrame, t_start: int, base_motion: tuple[float, float, float] | None
+    ) -> PerceptionResult:
+        points, lo, hi = scan_points(frame)
+        marks = [t_start]
+        body2base = self._stated
+        spec = self._round_grid(body2base[:3, 3], hi)
+        marks.append(time.perf_counter_ns())
+        return self._points_path(
+            frame,
+            points,
+            body2base,
+            lo,
+            hi,
+            -math.inf,
+            math.inf,
+            spec,
+            marks,
+            base_motion,
+            body2base,
+            BASE_FLOOR,
+            "known",
+            min_cell_points=1,
+            min_cluster_points=self.params.scan_min_cluster_points,
+        )
+
+
+def check_cloud(points: Any, where: str = "cloud frame") -> npt.NDArray[np.floating]:
+    """Validate a point cloud; returns it as (N, 3) (organized (H, W, 3) flattened)."""
+    if not isinstance(points, np.ndarray):
+        message = f"{where}: points must be a numpy array, got {type(points).__name__}"
+        raise FrameError(message)
+    if not np.issubdtype(points.dtype, np.floating):
+        message = f"{where}: points must be floating point metres, got dtype {points.dtype}"
+        raise FrameError(message)
+    if points.ndim == 3 and points.shape[2] == 3:
+        return points.reshape(-1, 3)
+    if points.ndim != 2 or points.shape[1] != 3:
+        message = f"{where}: points must be (N, 3) or organized (H, W, 3), got shape {points.shape}"
+        raise FrameError(message)
+    return points
+
+
+def detect(
+    points_base: npt.NDArray[np.floating],
+    params: PerceptionParams | None = None,
+    ground_plane: Plane = BASE_FLOOR,
+) -> tuple[Obstacle, ...]:
+    """Obstacle clusters of one point cloud already in the robot base frame (no tracking).
+
+    Args:
+        points_base: (N, 3) float metres, base frame; non-finite rows are ignored.
+        params: height band, voxel size and support filters.
+        ground_plane: the floor (a, b, c, d) in the base frame; heights are measured from
+            it and the points are levelled on it first.
+
+    Returns:
+        the clusters, nearest first, ids 0..k-1, velocity 0.
+    """
+    p = params if params is not None else PerceptionParams()
+    pts = check_cloud(points_base, "detect(points_base)")
+    level = level_transform(ground_plane)
+    finite = np.isfinite(pts).all(axis=1)
+    if not finite.any():
+        return ()
+    lv = pts[finite].astype(np.float64) @ level[:3, :3].T + level[:3, 3]
+    spec = GridSpec.covering(
+        float(lv[:, 0].min()),
+        float(lv[:, 0].max()),
+        float(lv[:, 1].min()),
+        float(lv[:, 1].max()),
+        p.voxel_size,
+        p.max_grid_cells,
+    )
+    count = np.zeros(spec.size, dtype=np.int32)
+    cells = np.empty((spec.size, grid_mod.N_CELL_STATS), dtype=np.float32)
+    touched = np.empty(spec.size, dtype=np.int32)
+    m = np.ascontiguousarray(level[:3], dtype=np.float64)
+    _, _, n_touched = grid_mod.cloud_cell_stats(
+        pts,
+        m,
+        0.0,
+        math.inf,
+        p.min_height,
+        p.max_height,
+        spec.x0,
+        spec.y0,
+        1.0 / spec.cell,
+        spec.nx,
+        spec.ny,
+        count,
+        cells,
+        touched,
+    )
+    clusters = cluster(
+        cells,
+        count,
+        touched,
+        n_touched,
+        spec,
+        np.full(spec.size, -1, dtype=np.int32),
+        min_cell_points=p.min_cell_points,
+        min_cluster_points=p.min_cluster_points,
+        min_cluster_cells=p.min_cluster_cells,
+        connectivity=p.connectivity,
+    )
+    return clusters.detections
