@@ -191,7 +191,9 @@ class DiffDriveRobot:
         previous = (s.v_left, s.v_right)
         v_left, v_right = limit_wheel_accel(previous, command, p.max_wheel_accel, dt)
         pose = s.pose
-        for duration, mean_left, mean_right in ramp_segments(previous, command, p.max_wheel_accel, dt):
+        for duration, mean_left, mean_right in ramp_segments(
+            previous, command, p.max_wheel_accel, dt
+        ):
             v = 0.5 * (mean_left + mean_right)
             omega = (mean_right - mean_left) / p.wheel_base
             pose = integrate_arc(pose, v, omega, duration)

@@ -70,8 +70,8 @@ from robot.create2.protocol import (
     members,
 )
 from robot.diffdrive import integrate_arc, ramp_segments, wrap_angle
-from robot.limits import limit_wheel_accel
 from robot.errors import ParameterError, RobotError
+from robot.limits import limit_wheel_accel
 
 #: (x, y, t) -> (distances (P,) metres, signed, footprint to each obstacle;
 #: nearest points (P, 2 or 3) metres, world frame). ``datasets.geometry.Clearance.
@@ -151,7 +151,9 @@ class EmulatorConfig:
 
     def __post_init__(self) -> None:
         if self.mode_report_offset not in (0, 1):
-            message = f"EmulatorConfig.mode_report_offset must be 0 or 1, got {self.mode_report_offset!r}"
+            message = (
+                f"EmulatorConfig.mode_report_offset must be 0 or 1, got {self.mode_report_offset!r}"
+            )
             raise ParameterError(message)
         positive = (
             "stream_period",
@@ -215,6 +217,7 @@ class _Robot:
     angle_deg: float = 0.0
     stalled: bool = False
     bumps: int = 0
+    bump_onset: float | None = None
     wheel_drop_left: bool = False
     wheel_drop_right: bool = False
     cliffs: list[bool] = field(default_factory=lambda: [False] * 4)
@@ -403,6 +406,12 @@ class Create2Emulator:
         with self._lock:
             b = self._robot.bumps
             return (bool(b & BUMP_LEFT), bool(b & BUMP_RIGHT))
+
+    @property
+    def bump_onset(self) -> float | None:
+        """Emulator time (s since start) at which the bumper last closed, or None."""
+        with self._lock:
+            return self._robot.bump_onset
 
     @property
     def encoder_counts(self) -> tuple[int, int]:
@@ -772,6 +781,13 @@ class Create2Emulator:
 
     def _sense(self, now: float) -> None:
         """Bumper and light bumper from the world."""
+        r = self._robot
+        before = r.bumps
+        self._sense_world(now)
+        if r.bumps and not before:
+            r.bump_onset = now - self._t0
+
+    def _sense_world(self, now: float) -> None:
         r = self._robot
         r.bumps = 0
         r.light_signals = [0] * 6

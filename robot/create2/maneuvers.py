@@ -90,7 +90,9 @@ def _next(robot: _Drivable) -> OdometryEstimate:
 _CREEP = 0.001
 
 
-def _settle(robot: _Drivable, sign_left: float, sign_right: float, wheel_base: float) -> OdometryEstimate:
+def _settle(
+    robot: _Drivable, sign_left: float, sign_right: float, wheel_base: float
+) -> OdometryEstimate:
     """Stop with each wheel's commanded sign held until it has (nearly) stopped.
 
     A zero command makes the square-wave encoders count *up* while a wheel that was

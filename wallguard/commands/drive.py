@@ -25,10 +25,18 @@ def register(sub: Any) -> None:
     )
     parser.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyUSB0")
     parser.add_argument("--baud", type=int, default=115200, help="baud rate (default 115200)")
-    parser.add_argument("--side", type=float, default=0.5, help="side of the square, m (default 0.5)")
+    parser.add_argument(
+        "--side", type=float, default=0.5, help="side of the square, m (default 0.5)"
+    )
     parser.add_argument("--speed", type=float, default=0.2, help="cruise speed, m/s (default 0.2)")
     parser.add_argument(
         "--turn-speed", type=float, default=0.15, help="wheel speed in turns, m/s (default 0.15)"
+    )
+    parser.add_argument(
+        "--decel",
+        type=float,
+        default=0.8,
+        help="planned braking before each corner, m/s^2 (default 0.8)",
     )
     parser.add_argument(
         "--mode",
@@ -70,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.side) and 0 < args.side <= 5):
         message = f"--side must be in (0, 5] metres, got {args.side!r}"
         raise ParameterError(message)
-    params = ManeuverParams(speed=args.speed, turn_speed=args.turn_speed)
+    params = ManeuverParams(speed=args.speed, turn_speed=args.turn_speed, decel=args.decel)
     config = DriverConfig(baudrate=args.baud, mode_offset=args.mode_offset)
     with Create2Driver(args.port, config) as robot:
         state = robot.wait_for_frame(timeout=1.0)

@@ -26,18 +26,36 @@ def register(sub: Any) -> None:
         ),
     )
     parser.add_argument("robot", choices=("create2",), help="the robot to emulate")
-    parser.add_argument("--scene", help="scene file or shipped scene name: obstacles and start pose")
+    parser.add_argument(
+        "--scene", help="scene file or shipped scene name: obstacles and start pose"
+    )
     parser.add_argument(
         "--link", help="keep a symlink to the pty here (stable across --port-loss faults)"
     )
-    parser.add_argument("--duration", type=float, default=math.inf, help="seconds to run (default: until Ctrl-C)")
-    parser.add_argument("--pose", type=float, nargs=3, metavar=("X", "Y", "THETA"), help="start pose (m, m, rad)")
-    parser.add_argument("--drop-rate", type=float, default=0.0, help="probability of dropping each sent byte")
-    parser.add_argument("--corrupt-rate", type=float, default=0.0, help="probability of a bit flip in each sent byte")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the fault injection")
-    parser.add_argument("--charger", action="store_true", help="start on the charger (charging text, Safe refused)")
     parser.add_argument(
-        "--status-every", type=float, default=0.0, help="print pose and mode every N seconds (0: never)"
+        "--duration", type=float, default=math.inf, help="seconds to run (default: until Ctrl-C)"
+    )
+    parser.add_argument(
+        "--pose", type=float, nargs=3, metavar=("X", "Y", "THETA"), help="start pose (m, m, rad)"
+    )
+    parser.add_argument(
+        "--drop-rate", type=float, default=0.0, help="probability of dropping each sent byte"
+    )
+    parser.add_argument(
+        "--corrupt-rate",
+        type=float,
+        default=0.0,
+        help="probability of a bit flip in each sent byte",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the fault injection")
+    parser.add_argument(
+        "--charger", action="store_true", help="start on the charger (charging text, Safe refused)"
+    )
+    parser.add_argument(
+        "--status-every",
+        type=float,
+        default=0.0,
+        help="print pose and mode every N seconds (0: never)",
     )
     parser.set_defaults(handler=run)
 
@@ -74,7 +92,10 @@ def run(args: argparse.Namespace) -> int:
     if args.pose is not None:
         pose = tuple(args.pose)
     config = EmulatorConfig(
-        drop_rate=args.drop_rate, corrupt_rate=args.corrupt_rate, seed=args.seed, robot_radius=radius
+        drop_rate=args.drop_rate,
+        corrupt_rate=args.corrupt_rate,
+        seed=args.seed,
+        robot_radius=radius,
     )
     emulator = Create2Emulator(config, world=world, pose=pose, link=args.link)
     emulator.start()
@@ -83,7 +104,10 @@ def run(args: argparse.Namespace) -> int:
         where = f"{emulator.device_path}" + (f" (link {args.link})" if args.link else "")
         print(f"Create 2 emulator on {where}", flush=True)
         if args.scene:
-            print(f"scene {args.scene}: {len(scene.obstacles)} obstacles, start pose {pose}", flush=True)
+            print(
+                f"scene {args.scene}: {len(scene.obstacles)} obstacles, start pose {pose}",
+                flush=True,
+            )
         deadline = time.monotonic() + args.duration
         next_status = time.monotonic() + args.status_every if args.status_every > 0 else math.inf
         while time.monotonic() < deadline:

@@ -1,0 +1,132 @@
+"""`wallguard drive` and `wallguard emulate create2`, end to end on a pty."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import pytest
+
+from robot.create2 import Create2Driver, DriverConfig, OIMode
+from robot.create2.odometry import METRES_PER_COUNT
+from wallguard.cli import main
+
+REPO = Path(__file__).resolve().parents[2]
+
+SCENE = """\
+name = "wall-ahead"
+duration = 10.0
+
+[robot]
+x = 0.1
+y = 0.0
+theta = 0.0
+radius = 0.17
+goal = [2.0, 0.0]
+
+[[obstacles]]
+kind = "box"
+center = [0.6, 0.0]
+size = [0.1, 1.0]
+"""
+
+
+def test_drive_command_prints_battery_and_odometry_and_ends_near_the_start(
+    emulator, capsys, wait_until
+):
+    argv = [
+        "drive",
+        "--port",
+        emulator.port,
+        "--side",
+        "0.2",
+        "--speed",
+        "0.4",
+        "--turn-speed",
+        "0.5",
+    ]
+    rc = main([*argv, "--decel", "1.2"])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert "connected, OI mode PASSIVE" in out
+    assert "battery" in out and " V " in out and "Ah" in out
+    assert "bumps: none" in out and "cliffs: none" in out
+    assert "theta=" in out and "end after" in out
+    assert wait_until(lambda: emulator.mode == OIMode.PASSIVE)
+    x, y, theta = emulator.pose
+    assert math.hypot(x, y) < 0.01 and abs(theta) < math.radians(1.0)
+    # it really drove the square: four 0.2 m sides and four quarter turns to the left
+    left, right = (c * METRES_PER_COUNT for c in emulator.encoder_counts)
+    assert (left + right) / 2 == pytest.approx(0.8, rel=0.02)
+    assert (right - left) / 0.235 == pytest.approx(2 * math.pi, rel=0.01)
+
+
+def test_drive_command_without_moving_only_reports(emulator, capsys):
+    assert main(["drive", "--port", emulator.port, "--no-move"]) == 0
+    assert "light bumper: none" in capsys.readouterr().out
+    assert emulator.encoder_counts == (0, 0)
+    assert emulator.mode == OIMode.PASSIVE
+
+
+def test_drive_command_names_a_missing_port(tmp_path, capsys):
+    assert main(["drive", "--port", str(tmp_path / "ttyNONE")]) == 2
+    err = capsys.readouterr().err
+    assert "wallguard drive: error: cannot open serial port" in err and "ttyNONE" in err
+
+
+def test_emulate_refuses_a_missing_scene(tmp_path, capsys):
+    assert (
+        main(["emulate", "create2", "--scene", str(tmp_path / "none.toml"), "--duration", "1"]) == 2
+    )
+    assert "none.toml" in capsys.readouterr().err
+
+
+def test_emulate_command_prints_its_port_and_bumps_on_the_scene_obstacle(tmp_path):
+    scene = tmp_path / "wall.toml"
+    scene.write_text(SCENE, encoding="utf-8")
+    link = tmp_path / "create2"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "wallguard",
+            "emulate",
+            "create2",
+            "--scene",
+            str(scene),
+            "--link",
+            str(link),
+            "--duration",
+            "8",
+        ],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        first: list[str] = []
+        reader = threading.Thread(target=lambda: first.append(proc.stdout.readline()), daemon=True)
+        reader.start()
+        reader.join(timeout=20)
+        assert first and first[0].startswith("Create 2 emulator on /dev/pts/"), first
+        assert str(link) in first[0]
+        with Create2Driver(str(link), DriverConfig(watchdog_timeout=math.inf)) as robot:
+            robot.set_mode(OIMode.SAFE)
+            robot.drive_direct(0.3, 0.3)
+            # the box's near face is at x = 0.55; the robot (radius 0.17) starts at 0.1
+            deadline = 5.0
+            state = robot.wait_for_frame()
+            waited = 0.0
+            while robot.safety_stop is None and waited < deadline:
+                state = robot.wait_for_frame()
+                waited += 0.015
+            assert robot.safety_stop is not None and robot.safety_stop.startswith("bump")
+            assert state.bump_left and state.bump_right
+            assert robot.odometry.x == pytest.approx(0.55 - 0.17 - 0.1, abs=0.01)
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
