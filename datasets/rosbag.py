@@ -489,7 +489,9 @@ class RosbagSource(FrameSource):
                     "pass a sensor description"
                 )
                 raise RecordingError(message)
-            k = np.asarray(info.k, dtype=np.float64).reshape(3, 3)
+            k = np.asarray(
+                getattr(info, "k", None) if hasattr(info, "k") else info.K, dtype=np.float64
+            ).reshape(3, 3)
             optical = self._mount(topic, frame_id)
             mount = None
             if optical is not None:

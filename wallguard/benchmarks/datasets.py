@@ -70,7 +70,9 @@ def run(args: argparse.Namespace) -> int:
     truth = GroundTruth(scene)
     rng = np.random.default_rng(0)
     scan = load_preset("hokuyo-urg04lx").sensor
-    timings: dict[str, list[float]] = {k: [] for k in ("render", "render_incidence", "noise", "truth", "scan")}
+    timings: dict[str, list[float]] = {
+        k: [] for k in ("render", "render_incidence", "noise", "truth", "scan")
+    }
     for i, state in enumerate(states):
         t0 = time.perf_counter()
         exact = renderer.depth(sensor, state, incidence=False)
@@ -112,7 +114,9 @@ def run(args: argparse.Namespace) -> int:
     figures: dict[str, Any] = {name: _stats(values) for name, values in timings.items()}
     figures["tum_read"] = _stats(read)
     figures["png_decode"] = _stats(decode)
-    figures["decode_share_of_read"] = figures["png_decode"]["p50_ms"] / figures["tum_read"]["p50_ms"]
+    figures["decode_share_of_read"] = (
+        figures["png_decode"]["p50_ms"] / figures["tum_read"]["p50_ms"]
+    )
     intr = sensor.intrinsics
     figures["setup"] = {
         "scene": scene.name,

@@ -26,7 +26,9 @@ def register(sub: Any) -> None:
             "nominal speed (stopping at the goal or before touching an obstacle)."
         ),
     )
-    parser.add_argument("scene", help="scene file (.toml/.json) or shipped scene name (e.g. office)")
+    parser.add_argument(
+        "scene", help="scene file (.toml/.json) or shipped scene name (e.g. office)"
+    )
     parser.add_argument("--out", required=True, type=Path, help="the sequence folder to create")
     parser.add_argument(
         "--sensor",
