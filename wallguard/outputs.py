@@ -21,7 +21,9 @@ File formats (SI units; frames: ``world`` is the odometry frame, ``base`` the ro
 ``obstacles.jsonl``: ``{"frame", "timestamp", "pose": [x, y, theta], "obstacles": [{"id",
 "nearest": [x, y] (base), "nearest_world": [x, y], "centroid": [x, y, z] (base), "extent":
 [dx, dy, dz], "height", "n_points", "velocity": [vx, vy] (base), "velocity_world",
-"distance" (|nearest|, m), "layer" (0 = outermost wall, -1 outside)}]}``.
+"distance" (|nearest|, m), "layer" (0 = outermost wall, -1 outside)}], "detections": [...]}``:
+``obstacles`` are the confirmed tracks the model used; ``detections`` (perception runs
+only) this frame's clusters before tracking, in the same form as ``Obstacle.to_json``.
 
 ``commands.csv``: :data:`COMMAND_COLUMNS` (+ ``f<i>_x, f<i>_y`` per layer): the pose, the
 nominal and corrected velocities (world, m/s), the force F_o (world, N), the wheel
@@ -39,6 +41,7 @@ import math
 import os
 import pickle
 import shutil
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -96,12 +99,16 @@ def obstacle_record(tick: Tick) -> dict[str, Any]:
         entry["distance"] = float(math.hypot(*o.nearest))
         entry["layer"] = int(tick.layers[k]) if k < len(tick.layers) else -1
         obstacles.append(entry)
-    return {
+    record: dict[str, Any] = {
         "frame": tick.index,
         "timestamp": tick.timestamp,
         "pose": [float(v) for v in tick.pose],
         "obstacles": obstacles,
     }
+    detections = getattr(tick.perceived.raw, "detections", None)
+    if detections is not None:
+        record["detections"] = [d.to_json() for d in detections]
+    return record
 
 
 def command_columns(n_layers: int) -> tuple[str, ...]:
@@ -376,7 +383,10 @@ def merge_rerun_parts(parts: list[Path], target: Path, recording_id: str | None)
     tmp = target.with_name(f".{target.name}.tmp{os.getpid()}")
     rec = rerun_log.to_file(tmp, recording_id)
     for part in parts:
-        rec.send_chunks(RrdReader(str(part)).stream())
+        with warnings.catch_warnings():
+            # a part cut at a checkpoint has no footer; its chunks stream all the same
+            warnings.filterwarnings("ignore", message=".*no footer.*")
+            rec.send_chunks(RrdReader(str(part)).stream())
     rec.flush()
     rec.disconnect()
     tmp.replace(target)

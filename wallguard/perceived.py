@@ -3,8 +3,12 @@
 * :class:`PipelinePerceiver`: ``perception.Pipeline`` with the robot's odometry fed in as
   ego-motion, so tracked velocities are over the ground; they are rotated into the
   odometry frame the impedance model works in.
+* :class:`MultiSensorPerceiver`: one pipeline per sensor of a multi-sensor recording
+  (a robot's front and rear scanners), their obstacles merged.
 * :class:`OraclePerceiver`: the scene's exact obstacles (the test oracle and
   ``--perception oracle``): each obstacle's footprint point nearest the robot centre.
+* :class:`TruthPerceiver`: a rendered sequence's ground truth per frame (the oracle of
+  offline processing), optionally only the obstacles the camera sees.
 * :func:`depth_obstacle_source`: an obstacle source for ``wallguard.sim.simulate``
   (``obstacles=``) that renders the depth camera at the simulated robot's pose, runs
   perception on it, and returns the tracked obstacles' nearest points in the world frame
@@ -16,6 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -89,6 +94,75 @@ class PipelinePerceiver:
             timings=dict(result.timings),
             raw=result,
         )
+
+
+class MultiSensorPerceiver:
+    """Several sensors (the front and rear scanners of one robot) as one perceiver.
+
+    Each sensor gets its own ``perception.Pipeline`` (created on its first frame). A
+    frame updates its sensor's obstacles; the result is the union of every sensor's
+    latest obstacles no older than ``max_age`` seconds, those of the other sensors moved
+    from the robot pose they were seen at into the current base frame. Track ids are made
+    unique per sensor: ``sensor_number * id_stride + id``.
+    """
+
+    def __init__(
+        self, params: Any = None, *, max_age: float = 0.5, id_stride: int = 100_000
+    ) -> None:
+        self.params = params
+        self.max_age = max_age
+        self.id_stride = id_stride
+        self._perceivers: dict[str, PipelinePerceiver] = {}
+        self._latest: dict[str, tuple[float, Pose, tuple[Obstacle, ...], FloatArray]] = {}
+
+    @staticmethod
+    def key(sensor: SensorDescription) -> str:
+        return sensor.name or repr(sensor)
+
+    def perceive(self, frame: Frame, pose: Pose) -> Perceived:
+        key = self.key(frame.sensor)
+        perceiver = self._perceivers.get(key)
+        if perceiver is None:
+            perceiver = PipelinePerceiver.for_sensor(frame.sensor, self.params)
+            self._perceivers[key] = perceiver
+        number = list(self._perceivers).index(key)
+        result = perceiver.perceive(frame, pose)
+        mine = tuple(_renumbered(o, number * self.id_stride + o.id) for o in result.obstacles)
+        self._latest[key] = (frame.timestamp, pose, mine, result.velocities_world)
+        obstacles: list[Obstacle] = list(mine)
+        velocities = [result.velocities_world]
+        for other, (stamp, seen_at, theirs, their_velocities) in self._latest.items():
+            if other == key or not (0.0 <= frame.timestamp - stamp <= self.max_age) or not theirs:
+                continue
+            obstacles.extend(_moved_between(o, seen_at, pose) for o in theirs)
+            velocities.append(their_velocities)
+        return Perceived(
+            obstacles=tuple(obstacles),
+            velocities_world=np.concatenate(velocities).reshape(-1, 2),
+            timings=result.timings,
+            raw=result.raw,
+        )
+
+
+def _renumbered(obstacle: Obstacle, new_id: int) -> Obstacle:
+    from dataclasses import replace
+
+    return replace(obstacle, id=new_id)
+
+
+def _moved_between(obstacle: Obstacle, seen_at: Pose, now: Pose) -> Obstacle:
+    """A base-frame obstacle seen from pose ``seen_at``, in the base frame at ``now``."""
+    from dataclasses import replace
+
+    nearest = world_to_base(now, base_to_world(seen_at, obstacle.nearest))[0]
+    centroid = world_to_base(now, base_to_world(seen_at, obstacle.centroid[:2]))[0]
+    velocity = rotate_to_world(seen_at[2] - now[2], obstacle.velocity)[0]
+    return replace(
+        obstacle,
+        nearest=(float(nearest[0]), float(nearest[1])),
+        centroid=(float(centroid[0]), float(centroid[1]), obstacle.centroid[2]),
+        velocity=(float(velocity[0]), float(velocity[1])),
+    )
 
 
 def _primitive_geometry(
@@ -184,6 +258,74 @@ class OraclePerceiver:
         return Perceived(obstacles=obstacles, velocities_world=velocities, timings={})
 
 
+class TruthPerceiver:
+    """A rendered sequence's ground truth (``frame.meta["truth"]``) as the perception
+    result: the oracle of offline processing (``wallguard process --perception truth``).
+
+    With ``visible_only`` an obstacle counts only when its exact nearest point is in the
+    camera's view: it projects into the image within the range limits, and the frame's
+    label image (``meta["labels"]``) shows that obstacle within ``margin`` pixels there
+    (raised to ``min_height`` above the floor, where perception starts to see it).
+    """
+
+    def __init__(
+        self, *, visible_only: bool = True, min_height: float = 0.1, margin: int = 1
+    ) -> None:
+        self.visible_only = visible_only
+        self.min_height = min_height
+        self.margin = margin
+
+    def _labels(self, frame: Frame) -> npt.NDArray[Any] | None:
+        labels = frame.meta.get("labels")
+        if labels is None or isinstance(labels, np.ndarray):
+            return labels
+        from datasets.tum import read_depth_png
+
+        return read_depth_png(Path(labels))
+
+    def visible(self, truth: Any, frame: Frame, labels: npt.NDArray[Any] | None) -> bool:
+        """Whether the obstacle truth's nearest point is seen by the frame's camera."""
+        from datasets.render import LABEL_OBSTACLE0
+
+        sensor = frame.sensor
+        optical2world = frame.meta.get("optical2world")
+        intr = sensor.intrinsics
+        if optical2world is None or intr is None or labels is None:
+            return False
+        x, y, z = truth.nearest_world
+        point = np.array([x, y, max(z, self.min_height), 1.0])
+        p = np.linalg.inv(np.asarray(optical2world, dtype=np.float64)) @ point
+        if not (sensor.min_range <= p[2] <= sensor.max_range):
+            return False
+        u = round(intr.fx * p[0] / p[2] + intr.cx)
+        v = round(intr.fy * p[1] / p[2] + intr.cy)
+        m = self.margin
+        if not (m <= u < intr.width - m and m <= v < intr.height - m):
+            return False
+        patch = labels[v - m : v + m + 1, u - m : u + m + 1]
+        return bool(np.any(patch == LABEL_OBSTACLE0 + truth.obstacle.id))
+
+    def perceive(self, frame: Frame, pose: Pose) -> Perceived:
+        from wallguard.loop import LoopError
+
+        truth = frame.meta.get("truth")
+        if truth is None:
+            message = (
+                f"frame {frame.index} has no ground truth (meta['truth']): the truth oracle "
+                "needs a rendered sequence (wallguard render)"
+            )
+            raise LoopError(message)
+        labels = self._labels(frame) if self.visible_only else None
+        chosen = [
+            t for t in truth.obstacles if not self.visible_only or self.visible(t, frame, labels)
+        ]
+        obstacles = tuple(t.obstacle for t in chosen)
+        velocities_base = np.array([o.velocity for o in obstacles], dtype=np.float64).reshape(-1, 2)
+        return Perceived(
+            obstacles=obstacles, velocities_world=rotate_to_world(pose[2], velocities_base)
+        )
+
+
 @dataclass(slots=True)
 class DepthSourceLog:
     """What :func:`depth_obstacle_source` saw, one entry per call (for summaries and tests).
@@ -266,8 +408,10 @@ def depth_obstacle_source(
 __all__ = [
     "DepthObstacleSource",
     "DepthSourceLog",
+    "MultiSensorPerceiver",
     "OraclePerceiver",
     "PipelinePerceiver",
+    "TruthPerceiver",
     "depth_obstacle_source",
     "relative_motion",
 ]

@@ -44,7 +44,10 @@ def register(sub: Any) -> None:
         ),
     )
     parser.add_argument(
-        "source", help="TUM sequence folder, depth image(s), RealSense .bag, or ROS bag"
+        "source",
+        nargs="+",
+        help="TUM sequence folder, depth image(s) (several files make one sequence), "
+        "RealSense .bag, or ROS bag",
     )
     parser.add_argument("--out", required=True, type=Path, help="output folder")
     add_model_arguments(parser)  # --params (default paper-exp2), --be, --layering, --damping
@@ -60,6 +63,13 @@ def register(sub: Any) -> None:
     )
     parser.add_argument("--topic", help="ROS bag topic to read (default: the first usable one)")
     parser.add_argument("--perception-params", type=Path, help="perception parameter TOML file")
+    parser.add_argument(
+        "--perception",
+        choices=("pipeline", "truth"),
+        default="pipeline",
+        help="pipeline: perception on the frames (default); truth: a rendered sequence's "
+        "ground-truth obstacles that the camera sees (the oracle to compare with)",
+    )
     parser.add_argument(
         "--speed-limit", type=float, default=0.5, help="largest corrected speed, m/s (default 0.5)"
     )
@@ -91,19 +101,34 @@ def open_recording(args: argparse.Namespace) -> Any:
     """The ``datasets`` reader for SOURCE (with --sensor, --topic and --skip-bad)."""
     from datasets.sources import open_source
     from interfaces.sensor import SensorDescription
+    from wallguard.outputs import OutputError
 
+    sensor = SensorDescription.load(args.sensor) if args.sensor is not None else None
+    if len(args.source) > 1:
+        from datasets.images import IMAGE_SUFFIXES, ImageSource
+
+        others = [s for s in args.source if Path(s).suffix.lower() not in IMAGE_SUFFIXES]
+        if others:
+            message = (
+                f"several SOURCEs must all be depth images ({', '.join(IMAGE_SUFFIXES)}); "
+                f"not one: {others[0]!r}"
+            )
+            raise OutputError(message)
+        return ImageSource(
+            [Path(s) for s in args.source], sensor=sensor, skip_bad=bool(args.skip_bad)
+        )
     kwargs: dict[str, Any] = {"skip_bad": bool(args.skip_bad)}
-    if args.sensor is not None:
-        kwargs["sensor"] = SensorDescription.load(args.sensor)
+    if sensor is not None:
+        kwargs["sensor"] = sensor
     if args.topic:
         kwargs["topic"] = args.topic
-    return open_source(args.source, **kwargs)
+    return open_source(args.source[0], **kwargs)
 
 
 def _identity(args: argparse.Namespace, params: Any, recording_id: str) -> dict[str, Any]:
     return {
         "command": "process",
-        "source": str(Path(args.source).resolve()),
+        "source": [str(Path(s).resolve()) for s in args.source],
         "params": params.to_dict(),
         "nominal": args.nominal,
         "sensor": str(args.sensor.resolve()) if args.sensor else None,
@@ -126,7 +151,7 @@ def run(args: argparse.Namespace) -> int:
     from wallguard.loop import Loop, LoopParams
     from wallguard.operator import operator_from_spec
     from wallguard.outputs import PARTIAL, OutputError, RunOutputs, summarise_files
-    from wallguard.perceived import PipelinePerceiver
+    from wallguard.perceived import MultiSensorPerceiver, PipelinePerceiver, TruthPerceiver
     from wallguard.robots import RecordedRobot, RecordedVelocityOperator
 
     if args.limit is not None and args.limit <= 0:
@@ -160,33 +185,39 @@ def run(args: argparse.Namespace) -> int:
         from perception.params import PerceptionParams
 
         perception_params = PerceptionParams.load(args.perception_params)
+    source_name = " ".join(args.source)
     reader = open_recording(args)
     recording = None
     logger = None
     started = time.perf_counter()
     done = outputs.frames_done
     try:
-        sensor = reader.sensor
-        if sensor is None:
-            message = f"{args.source}: the reader found no sensor description"
-            raise OutputError(message)
         robot = RecordedRobot()
         frames = iter(reader)
-        # the first frame tells whether the recording carries poses (for --nominal recorded)
+        # the first frame tells whether the recording carries poses (for --nominal
+        # recorded), and carries the sensor description (an image reader guesses it)
         first = next(frames, None)
         if first is None:
-            message = f"{args.source}: no frames to process"
+            message = f"{source_name}: no frames to process"
             raise OutputError(message)
+        sensor = first.sensor
         has_poses = robot.observe(first)
         nominal = args.nominal or ("recorded" if has_poses else "forward:0.2")
         if nominal == "recorded":
             if not has_poses:
-                message = f"--nominal recorded: {args.source} carries no robot or camera poses"
+                message = f"--nominal recorded: {source_name} carries no robot or camera poses"
                 raise OutputError(message)
             operator: Any = RecordedVelocityOperator(robot)
         else:
             operator = operator_from_spec(nominal)
-        perceiver = PipelinePerceiver.for_sensor(sensor, perception_params)
+        perceiver: Any
+        if args.perception == "truth":
+            perceiver = TruthPerceiver()
+        elif len(getattr(reader, "sensors", {})) > 1:
+            perceiver = MultiSensorPerceiver(perception_params)  # e.g. front and rear scanners
+        else:
+            perceiver = PipelinePerceiver.for_sensor(sensor, perception_params)
+
         settings = LoopParams(speed_limit=args.speed_limit)
         loop = Loop(perceiver, params, operator, robot, settings=settings, sinks=[outputs])
         if args.rerun is not None:
@@ -241,10 +272,11 @@ def run(args: argparse.Namespace) -> int:
         outputs.close()
         skipped = getattr(reader, "skipped", [])
         summary: dict[str, Any] = {
-            "source": str(args.source),
+            "source": source_name,
             "reader": getattr(reader, "kind", type(reader).__name__),
-            "sensor": sensor.name or sensor.kind,
+            "sensor": ", ".join(getattr(reader, "sensors", {})) or sensor.name or sensor.kind,
             "params": params.name,
+            "perception": args.perception,
             "nominal": nominal,
             "robot_poses": "recorded" if has_poses else "fixed at the origin",
             "sessions": outputs.sessions,
