@@ -539,12 +539,15 @@ class Create2Emulator:
             now = time.monotonic()
             with self._lock:
                 if data:
+                    # the motion up to now happened under the old command
+                    self._integrate(now)
                     for command in self._parser.feed(data):
                         self.received.append((now - self._t0, command))
                         self._handle(command, now)
                 if now >= self._next_tick:
                     self._physics(now)
                     self._emit_tick(now)
+                    self._robot.stalled = False  # a stall is reported for its tick
                     self._next_tick += self.config.stream_period
                     if self._next_tick < now:  # fell behind: skip, do not burst
                         self._next_tick = now + self.config.stream_period
@@ -690,18 +693,23 @@ class Create2Emulator:
     # ------------------------------------------------------------------ physics
 
     def _physics(self, now: float) -> None:
+        self._integrate(now)
+        self._sense(now)
+        self._safety(now)
+        self._battery(now, self.config.stream_period)
+
+    def _integrate(self, now: float) -> None:
+        """Move the robot from the last integration time to ``now`` with the current command."""
         elapsed = now - self._last_physics
+        if elapsed <= 0.0:
+            return
         self._last_physics = now
         step = self.config.stream_period
         # equal sub-steps of at most one period (a late tick is caught up, not skipped)
         count = max(1, math.ceil(elapsed / step - 1e-9))
         dt = elapsed / count
-        self._robot.stalled = False
         for k in range(count):
             self._physics_step(dt, now - elapsed + (k + 1) * dt)
-        self._sense(now)
-        self._safety(now)
-        self._battery(now, step)
 
     def _physics_step(self, dt: float, now: float) -> None:
         r = self._robot

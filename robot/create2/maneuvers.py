@@ -45,6 +45,9 @@ class ManeuverParams:
         min_speed: the slowest speed before a goal, m/s (stops short otherwise).
         decel: planned deceleration toward a goal, m/s^2 (below the robot's ramp).
         heading_gain: yaw rate per radian of heading error while driving, 1/s.
+        latency: seconds from a sensor frame to the wheels acting on the command sent in
+            reply (about one stream period to sense and one to act); the goal is judged
+            from where the robot will be by then.
         position_tolerance: metres; heading_tolerance: radians.
         wheel_base: metres.
     """
@@ -54,8 +57,9 @@ class ManeuverParams:
     min_speed: float = 0.02
     decel: float = 0.8
     heading_gain: float = 3.0
+    latency: float = 0.015
     position_tolerance: float = 0.003
-    heading_tolerance: float = math.radians(0.5)
+    heading_tolerance: float = math.radians(0.3)
     wheel_base: float = 0.235
 
     def __post_init__(self) -> None:
@@ -65,6 +69,7 @@ class ManeuverParams:
             "min_speed",
             "decel",
             "heading_gain",
+            "latency",
             "position_tolerance",
             "heading_tolerance",
             "wheel_base",
@@ -125,7 +130,8 @@ def turn_to(
     odo = robot.odometry
     last_w = 0.0
     while True:
-        error = wrap_angle(heading - odo.theta)
+        # the error left once the command in flight has acted (latency compensation)
+        error = wrap_angle(heading - odo.theta) - 2.0 * last_w / p.wheel_base * p.latency
         if abs(error) <= p.heading_tolerance:
             break
         if time.monotonic() > deadline:
@@ -167,9 +173,11 @@ def drive_to(
     if length <= p.position_tolerance:
         return odo
     ux, uy = ux / length, uy / length
+    v = 0.0
     while True:
         dx, dy = goal[0] - odo.x, goal[1] - odo.y
-        along = dx * ux + dy * uy  # remaining distance along the line
+        # remaining distance along the line once the command in flight has acted
+        along = dx * ux + dy * uy - v * p.latency
         if along <= p.position_tolerance:
             break
         if time.monotonic() > deadline:

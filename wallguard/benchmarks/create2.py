@@ -206,7 +206,7 @@ def _reaction_figures(trials: int, link_dir: Path) -> dict[str, Any]:
 def _square_figures(count: int, link_dir: Path) -> dict[str, Any]:
     from robot.create2 import Create2Driver, Create2Emulator, ManeuverParams, OIMode, drive_square
 
-    position, heading, odo_position, durations = [], [], [], []
+    position, heading, odo_position, odo_heading, durations = [], [], [], [], []
     for k in range(count):
         with (
             Create2Emulator(link=link_dir / f"s{k}") as emulator,
@@ -222,10 +222,12 @@ def _square_figures(count: int, link_dir: Path) -> dict[str, Any]:
             position.append(math.hypot(x, y))
             heading.append(abs(math.degrees(theta)))
             odo_position.append(math.hypot(end.x - x, end.y - y))
+            odo_heading.append(abs(math.degrees(math.remainder(end.theta - theta, 2 * math.pi))))
     return {
         "true_end_position_error_mm": _stats(position, 1e3),
         "true_end_heading_error_deg": _stats(heading),
         "odometry_vs_truth_mm": _stats(odo_position, 1e3),
+        "odometry_vs_truth_deg": _stats(odo_heading),
         "duration_s": _stats(durations),
     }
 
@@ -280,6 +282,7 @@ def run(args: argparse.Namespace) -> int:
                 f"  true end heading error      {_fmt(squares['true_end_heading_error_deg'], 'deg')}"
             )
             print(f"  odometry vs truth at end    {_fmt(squares['odometry_vs_truth_mm'], 'mm')}")
+            print(f"                              {_fmt(squares['odometry_vs_truth_deg'], 'deg')}")
             print(f"  duration                    {_fmt(squares['duration_s'], 's')}")
     if args.json is not None:
         tmp = args.json.with_name(args.json.name + ".tmp")
