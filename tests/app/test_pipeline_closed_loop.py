@@ -5,44 +5,34 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
-import numba
 import numpy as np
 import pytest
 
 from avoidance import resolve_params
 from datasets.geometry import Clearance, nearest_point_xy
 from datasets.scene import load_scene
+from perception.params import PerceptionParams
 from wallguard.perceived import depth_obstacle_source
 from wallguard.session import simulate_perceived
 from wallguard.sim import simulate
 
-
-@pytest.fixture(autouse=True)
-def one_numba_thread():
-    """Perception's parallel kernels thrash on this shared 2-core machine; run them on one
-    thread so the tests' duration does not depend on the load (results are the same)."""
-    before = numba.get_num_threads()
-    numba.set_num_threads(1)
-    yield
-    numba.set_num_threads(before)
+#: Perception's compiled passes on one thread: on a shared 2-core machine parallel bands
+#: make the tests' duration depend on the load (the results are the same).
+ONE_THREAD = PerceptionParams(threads=1)
 
 
 @pytest.fixture(scope="module")
 def perceived_runs():
     """Both scenes once, at 160x120 and 15 fps, the RealSense D435 preset with its noise."""
-    before = numba.get_num_threads()
-    numba.set_num_threads(1)
-    try:
-        runs = {}
-        for name in ("corridor_doorway", "cluttered_room"):
-            scene = load_scene(name)
-            result = simulate_perceived(
-                scene, resolve_params(scene.params), perception="depth", width=160, height=120
-            )
-            runs[name] = (scene, result)
-        return runs
-    finally:
-        numba.set_num_threads(before)
+    runs = {}
+    for name in ("corridor_doorway", "cluttered_room"):
+        scene = load_scene(name)
+        params = resolve_params(scene.params)
+        result = simulate_perceived(
+            scene, params, perception="depth", width=160, height=120, perception_params=ONE_THREAD
+        )
+        runs[name] = (scene, result)
+    return runs
 
 
 @pytest.mark.parametrize("name", ["corridor_doorway", "cluttered_room"])
@@ -69,7 +59,7 @@ def test_in_the_cluttered_room_perceived_obstacles_correct_the_velocity(perceive
 
 def test_the_depth_source_reports_points_on_the_scene_obstacles():
     scene = load_scene("corridor_doorway")
-    source = depth_obstacle_source(scene, "realsense-d435", width=160, height=120)
+    source = depth_obstacle_source(scene, "realsense-d435", ONE_THREAD, width=160, height=120)
     clearance = Clearance(scene)
     poses = [
         (0.2 * k, 0.0, 0.0) for k in range(12)
@@ -91,7 +81,7 @@ def test_the_simulator_with_the_depth_source_stops_before_the_obstacle():
     exact obstacles."""
     scene = replace(load_scene("paper_exp2"), duration=12.0)
     params = resolve_params(scene.params)
-    source = depth_obstacle_source(scene, "realsense-d435", width=160, height=120)
+    source = depth_obstacle_source(scene, "realsense-d435", ONE_THREAD, width=160, height=120)
     perceived = simulate(scene, params, obstacles=source, control_period=1 / 15)
     exact = simulate(scene, params)
     assert not perceived.summary["collided"]

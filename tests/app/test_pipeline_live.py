@@ -15,6 +15,7 @@ from pathlib import Path
 
 from avoidance import resolve_params
 from interfaces.scene import CircleObstacle, RobotSpec, Scene
+from perception.params import PerceptionParams
 from wallguard.loop import LoopParams
 from wallguard.session import RobotSpec as RobotChoice
 from wallguard.session import SensorSpec, Session, SessionOptions
@@ -39,6 +40,7 @@ def _session(**options) -> Session:
         height=120,
         rate=20.0,
         loop=settings,
+        perception_params=PerceptionParams(threads=1),  # predictable on a shared machine
         **options,
     )
     return Session(
@@ -187,6 +189,8 @@ radius = 0.3
 
 def test_ctrl_c_stops_the_robot_and_leaves_it_in_passive(tmp_path):
     scene = _scene_file(tmp_path)
+    perception = tmp_path / "perception.toml"
+    perception.write_text("threads = 1\n", encoding="utf-8")
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     process = subprocess.Popen(
         [

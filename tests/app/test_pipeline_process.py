@@ -33,7 +33,16 @@ FRAMES = 91
 
 
 @pytest.fixture(scope="module")
-def corridor(tmp_path_factory):
+def one_thread(tmp_path_factory) -> Path:
+    """Perception parameters with one thread for the compiled passes (predictable on a
+    shared 2-core machine)."""
+    path = tmp_path_factory.mktemp("params") / "perception.toml"
+    path.write_text("threads = 1\n", encoding="utf-8")
+    return path
+
+
+@pytest.fixture(scope="module")
+def corridor(tmp_path_factory, one_thread):
     """A RealSense-D435-like sequence at 160x120, 15 fps: the robot drives down the
     corridor at 0.3 m/s and stops 0.35 m short of the crate (its centre 0.52 m away)."""
     root = tmp_path_factory.mktemp("corridor")
@@ -56,6 +65,8 @@ def corridor(tmp_path_factory):
             mode,
             "--params",
             "paper-exp1",
+            "--perception-params",
+            str(one_thread),
         ]
         if mode == "pipeline":
             argv += ["--rerun", str(root / "run.rrd")]
@@ -86,7 +97,7 @@ def test_processing_writes_the_four_files_with_one_row_per_frame(corridor):
 
 
 def test_the_crate_is_found_where_the_ground_truth_puts_it(corridor):
-    sequence, runs, _ = corridor
+    _, runs, _ = corridor
     perceived = out_files.read_obstacles(runs["pipeline"] / "obstacles.jsonl")
     truth = out_files.read_obstacles(runs["truth"] / "obstacles.jsonl")
     errors = []
@@ -150,7 +161,7 @@ def test_an_existing_complete_run_is_not_overwritten_without_asking(corridor, ca
 
 
 def test_an_interrupted_run_leaves_nothing_that_looks_complete_and_resume_finishes_it(
-    corridor, tmp_path, monkeypatch
+    corridor, one_thread, tmp_path, monkeypatch
 ):
     sequence, runs, _ = corridor
     target = tmp_path / "out"
@@ -165,6 +176,8 @@ def test_an_interrupted_run_leaves_nothing_that_looks_complete_and_resume_finish
         "10",
         "--rerun",
         str(tmp_path / "resumed.rrd"),
+        "--perception-params",
+        str(one_thread),
     ]
     real_write = out_files.RunOutputs.write
     calls = {"n": 0}

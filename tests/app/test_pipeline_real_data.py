@@ -28,7 +28,14 @@ KINECT = [
 
 def _process(tmp_path: Path, sources: list[str], *extra: str) -> dict:
     out = tmp_path / "out"
-    assert main(["process", *sources, "--out", str(out), *extra]) == 0
+    one_thread = tmp_path / "perception.toml"  # predictable on a shared machine
+    one_thread.write_text("threads = 1\n", encoding="utf-8")
+    assert (
+        main(
+            ["process", *sources, "--out", str(out), "--perception-params", str(one_thread), *extra]
+        )
+        == 0
+    )
     summary = json.loads((out / "summary.json").read_text())
     assert summary["complete"] is True
     records = out_files.read_obstacles(out / "obstacles.jsonl")

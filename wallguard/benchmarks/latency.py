@@ -1,9 +1,10 @@
 """``wallguard bench latency``: perception-to-force latency of the loop, per stage and per
 resolution, with Open3D's reference pipeline in the same run.
 
-For each resolution (320x240, 640x480, 1280x720 by default) a sequence of depth frames
-is rendered beforehand (``wallguard.sources.SceneCamera``: the scene seen from a robot
-driving through it, with the camera preset's noise), then fed through the loop
+For each resolution (320x240, 640x480, 1280x720 by default) depth frames are rendered
+beforehand (the perception benchmark's room, ``wallguard.benchmarks.perception``; or with
+``--scene`` a drive through a scene by ``wallguard.sources.SceneCamera``), then fed
+through the loop
 (``wallguard.loop.Loop``: perception -> impedance model -> tracker -> a simulated robot),
 each frame stamped as it arrives. Reported: p50, p95, p99 and max, in milliseconds, of
 ``perception_to_force`` (arrival -> force) and of every stage. The Open3D reference
@@ -58,6 +59,13 @@ def register(targets: Any) -> None:
         default=list(DEFAULT_RESOLUTIONS),
         help="WIDTHxHEIGHT list (default: 320x240 640x480 1280x720)",
     )
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="threads of perception's compiled passes (default 1, as bench perception: "
+        "predictable on a shared machine; 0 = all cores)",
+    )
     parser.add_argument("--no-reference", action="store_true", help="skip the Open3D reference")
     parser.set_defaults(handler=run)
 
@@ -76,7 +84,23 @@ def parse_resolution(text: str) -> tuple[int, int]:
     return w, h
 
 
-def render_frames(
+def room_frames(width: int, height: int, n: int, seed: int = 0) -> list[Any]:
+    """``n`` frames of the perception benchmark's room (a floor and six obstacles, Kinect
+    noise; ``wallguard.benchmarks.perception``) at ``width`` x ``height``, 30 fps, the
+    same horizontal field of view at every resolution."""
+    from interfaces.frames import DepthFrame
+    from wallguard.benchmarks.perception import render_room, room_sensor
+
+    focal = 525.0 * width / 640.0
+    sensor = room_sensor(width, height, focal)
+    images = render_room(sensor, min(n, 8), seed=seed)  # a few noisy frames, cycled
+    return [
+        DepthFrame(timestamp=k / 30.0, depth=images[k % len(images)], sensor=sensor, index=k)
+        for k in range(n)
+    ]
+
+
+def scene_frames(
     scene: Any, camera: str, width: int, height: int, n: int, seed: int = 0
 ) -> list[Any]:
     """``n`` noisy depth frames of ``scene`` along its start heading at 0.3 m/s, 30 fps."""
@@ -93,8 +117,9 @@ def render_frames(
     return frames
 
 
-def time_loop(frames: list[Any], params: Any, warmup: int) -> dict[str, Any]:
+def time_loop(frames: list[Any], params: Any, warmup: int, threads: int = 1) -> dict[str, Any]:
     """Run the frames through the loop; the latency percentiles of the timed frames."""
+    from perception.params import PerceptionParams
     from wallguard import latency
     from wallguard.loop import Loop, LoopParams
     from wallguard.operator import ConstantOperator
@@ -102,7 +127,7 @@ def time_loop(frames: list[Any], params: Any, warmup: int) -> dict[str, Any]:
     from wallguard.robots import RecordedRobot
 
     sensor = frames[0].sensor
-    perceiver = PipelinePerceiver.for_sensor(sensor)
+    perceiver = PipelinePerceiver.for_sensor(sensor, PerceptionParams(threads=threads))
     perceiver.warm_up()
     robot = RecordedRobot()
     loop = Loop(
@@ -126,34 +151,28 @@ def time_loop(frames: list[Any], params: Any, warmup: int) -> dict[str, Any]:
     }
 
 
-def time_reference(frames: list[Any], params: Any, warmup: int) -> dict[str, Any] | None:
-    """The Open3D reference pipeline on the same frames, then the same model step."""
-    try:
-        import importlib
-
-        perception_bench = importlib.import_module("wallguard.benchmarks.perception")
-    except ImportError:
-        return None
-    reference = getattr(perception_bench, "open3d_reference", None)
-    if reference is None:
-        return None
+def time_reference(frames: list[Any], params: Any, warmup: int) -> dict[str, Any]:
+    """Open3D's reference pipeline (``wallguard.benchmarks.perception.Open3DReference``) on
+    the same frames, then the same model step: its perception-to-force."""
     from avoidance import ImpedanceController
     from wallguard import latency
+    from wallguard.benchmarks.perception import Open3DReference
 
+    reference = Open3DReference(frames[0].sensor)
     controller = ImpedanceController(params, speed_limit=0.5)
     samples, perception_ms, obstacles = [], [], []
     nominal = np.array([0.3, 0.0])
     for k, frame in enumerate(frames):
         arrival = time.monotonic()
-        found = reference(frame)
+        nearest_list, _ = reference(frame.depth)
         perceived = time.monotonic()
-        nearest = np.array([o.nearest for o in found], dtype=np.float64).reshape(-1, 2)
+        nearest = np.array(nearest_list, dtype=np.float64).reshape(-1, 2)
         controller.step(np.zeros(2), nearest, nominal, 1.0 / 30.0)
         done = time.monotonic()
         if k >= warmup:
             samples.append((done - arrival) * 1e3)
             perception_ms.append((perceived - arrival) * 1e3)
-            obstacles.append(len(found))
+            obstacles.append(len(nearest_list))
     return {
         "frames": len(samples),
         "obstacles_per_frame": float(np.mean(obstacles)) if obstacles else 0.0,
@@ -207,11 +226,14 @@ def run(args: argparse.Namespace) -> int:
     from datasets.scene import load_scene
     from wallguard.outputs import OutputError
 
-    if args.frames <= 0 or args.warmup < 0:
-        message = f"--frames must be > 0 and --warmup >= 0, got {args.frames!r} and {args.warmup!r}"
+    if args.frames <= 0 or args.warmup < 0 or args.threads < 0:
+        message = (
+            f"--frames must be > 0, --warmup and --threads >= 0, got {args.frames!r}, "
+            f"{args.warmup!r} and {args.threads!r}"
+        )
         raise OutputError(message)
     resolutions = [parse_resolution(r) for r in args.resolutions]
-    scene = load_scene(args.scene)
+    scene = load_scene(args.scene) if args.scene else None
     params = resolve_params(args.params)
     results: dict[str, Any] = {}
     for width, height in resolutions:
@@ -221,14 +243,17 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
             flush=True,
         )
-        frames = render_frames(scene, args.camera, width, height, args.frames + args.warmup)
-        entry: dict[str, Any] = {"ours": time_loop(frames, params, args.warmup)}
+        n = args.frames + args.warmup
+        if scene is None:
+            frames = room_frames(width, height, n)
+        else:
+            frames = scene_frames(scene, args.camera, width, height, n)
+        entry: dict[str, Any] = {"ours": time_loop(frames, params, args.warmup, args.threads)}
         if not args.no_reference:
             ref = time_reference(frames, params, args.warmup)
-            if ref is not None:
-                entry["open3d_reference"] = ref
-                ours_p50 = entry["ours"]["latency_ms"]["perception_to_force"]["p50"]
-                entry["speedup_p50"] = ref["latency_ms"]["perception_to_force"]["p50"] / ours_p50
+            entry["open3d_reference"] = ref
+            ours_p50 = entry["ours"]["latency_ms"]["perception_to_force"]["p50"]
+            entry["speedup_p50"] = ref["latency_ms"]["perception_to_force"]["p50"] / ours_p50
         results[name] = entry
     histogram(results, args.png)
     _print_table(results)
@@ -236,10 +261,11 @@ def run(args: argparse.Namespace) -> int:
     if args.json is not None:
         out = {
             "benchmark": "latency",
-            "scene": args.scene,
-            "camera": args.camera,
+            "scene": args.scene or "perception benchmark room",
+            "camera": args.camera if args.scene else "room sensor (Kinect-like noise)",
             "params": args.params,
             "frames": args.frames,
+            "threads": args.threads,
             "machine": {
                 "python": sys.version.split()[0],
                 "platform": platform.platform(),
