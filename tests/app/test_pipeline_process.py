@@ -4,6 +4,7 @@ atomic outputs, --resume, and the rerun recording of a resumed run."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
