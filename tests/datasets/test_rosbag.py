@@ -13,6 +13,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from datasets.errors import RecordingError, TopicNotFoundError
 from datasets.render import SceneRenderer
+from datasets.sources import describe
 from datasets.rosbag import (
     RosbagSource,
     choose_base_frame,
@@ -313,6 +314,7 @@ def write_bag(path: Path, small_scene, ros1: bool, stamps_backwards: bool = Fals
 def test_scans_clouds_and_images_written_to_a_bag_read_back(tmp_path, small_scene, ros1):
     path = tmp_path / ("rendered.bag" if ros1 else "rendered")
     states, depths, scans = write_bag(path, small_scene, ros1)
+    assert describe(path) == "rosbag"  # open_source picks this reader for .bag and ROS 2 folders
     with RosbagSource(path) as frames:
         got = list(frames)
         sensors = frames.sensors

@@ -125,6 +125,7 @@ def run(args: argparse.Namespace) -> int:
         "frames": args.frames,
         "mean_png_bytes": png_bytes,
         "cpus": os.cpu_count(),
+        "load_average_1min": os.getloadavg()[0],
         "machine": platform.processor() or platform.machine(),
         "python": platform.python_version(),
     }
@@ -139,7 +140,8 @@ def run(args: argparse.Namespace) -> int:
     ]
     print(
         f"wallguard bench datasets: {scene.name}, {sensor.name} {intr.width}x{intr.height}, "
-        f"{args.frames} frames, {os.cpu_count()} CPUs (shared machine: expect spread)"
+        f"{args.frames} frames, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f} "
+        "(shared machine: expect spread)"
     )
     print(f"{'step':44s} {'p50 ms':>8s} {'p95 ms':>8s}")
     for label, key in rows:
