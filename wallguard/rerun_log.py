@@ -387,15 +387,21 @@ def to_file(path: str | Path, recording_id: str | None = None) -> Any:
 
 
 def serve(
-    recording_id: str | None = None, *, open_browser: bool = False, web_port: int | None = None
-) -> tuple[Any, str]:
-    """A recording stream served over gRPC with a web viewer; returns (stream, viewer url)."""
+    recording_id: str | None = None, *, open_browser: bool = False, web_port: int = 9090
+) -> tuple[Any, str, str]:
+    """A recording stream served over gRPC, with a web viewer on ``web_port``.
+
+    Returns:
+        (the stream, its gRPC URL for ``rerun --connect URL``, the web viewer's URL).
+    """
+    from urllib.parse import quote
+
     import rerun as rr
 
     rec = recording(recording_id)
     url = rec.serve_grpc(default_blueprint=blueprint())
     rr.serve_web_viewer(open_browser=open_browser, connect_to=url, web_port=web_port)
-    return rec, url
+    return rec, url, f"http://localhost:{web_port}/?url={quote(url, safe='')}"
 
 
 def read_back(path: str | Path) -> dict[str, Any]:

@@ -331,6 +331,15 @@ class RealSenseSource:
         self.rs = rs
         self.clock = clock
         if config is None:
+            serials = [
+                d.get_info(rs.camera_info.serial_number) for d in rs.context().query_devices()
+            ]
+            if not serials:
+                message = "no RealSense camera is connected (librealsense finds none: check the USB 3 cable)"
+                raise SourceError(message)
+            if serial and serial not in serials:
+                message = f"no RealSense camera with serial number {serial!r}; connected: {', '.join(serials)}"
+                raise SourceError(message)
 
             def live_config() -> Any:
                 cfg = rs.config()

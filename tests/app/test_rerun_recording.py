@@ -139,3 +139,50 @@ def test_trajectory_ends_where_the_robot_is(recorded):
     strip = np.asarray(_column(tables, "/world/trajectory", "LineStrips3D:strips")[-1][0])
     assert math.hypot(*(strip[-1, :2] - np.array(ticks[-1].pose[:2]))) < 0.02
     assert strip[0, :2] == pytest.approx([0.0, 0.0], abs=0.02)
+
+
+def test_wallguard_live_records_depth_points_and_plots_and_writes_its_files(tmp_path):
+    from wallguard import outputs as out_files
+    from wallguard.cli import main
+
+    perception = tmp_path / "perception.toml"
+    perception.write_text("threads = 1\n", encoding="utf-8")  # predictable on a shared machine
+    rrd, out = tmp_path / "live.rrd", tmp_path / "out"
+    status = main(
+        [
+            "live",
+            "--sensor",
+            "synthetic:paper_exp2",
+            "--robot",
+            "sim",
+            "--fast",
+            "--width",
+            "80",
+            "--height",
+            "60",
+            "--duration",
+            "3",
+            "--rerun",
+            str(rrd),
+            "--out",
+            str(out),
+            "--perception-params",
+            str(perception),
+        ]
+    )
+    assert status == 0
+    tables = rerun_log.read_back(rrd)
+    for entity in (
+        "/world/robot/camera",
+        "/world/robot/camera/depth",
+        "/world/robot/points",
+        "/plots/force/x",
+    ):
+        assert entity in tables, entity
+    depth = tables["/world/robot/camera/depth"]
+    assert (
+        len([f for f in depth.column("frame").to_pylist() if f is not None]) == 46
+    )  # 3 s at 15 fps
+    commands = out_files.read_csv(out / "commands.csv")
+    assert len(commands["frame"]) == 46
+    assert (out / "summary.json").exists()

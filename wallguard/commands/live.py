@@ -208,9 +208,10 @@ def run(args: argparse.Namespace) -> int:
     if args.rerun is not None:
         recording = rerun_log.to_file(args.rerun)
     elif args.rerun_serve:
-        recording, url = rerun_log.serve()
+        recording, url, web = rerun_log.serve()
         print(
-            f"rerun: serving at {url} (open it in a rerun viewer, or the web viewer printed above)",
+            f"rerun: view the run with `rerun --connect {url}` or in a browser at {web}",
+            file=sys.stderr,
             flush=True,
         )
     outputs = None
