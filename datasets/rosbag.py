@@ -135,6 +135,16 @@ def _static_args(args: list[str], where: str) -> tuple[str, str, npt.NDArray[np.
     raise RecordingError(message)
 
 
+def _finite_static_args(args: list[str], where: str) -> tuple[str, str, npt.NDArray[np.float64]]:
+    parent, child, child2parent = _static_args(args, where)
+    if not np.all(np.isfinite(child2parent)):
+        message = (
+            f"{where}: static transform arguments {' '.join(args)!r} are not all finite numbers"
+        )
+        raise RecordingError(message)
+    return parent, child, child2parent
+
+
 def launch_transforms(path: str | Path) -> Transforms:
     """Static transforms of the ``static_transform_publisher`` nodes of a ROS launch
     file: child frame -> (parent frame, (4, 4) child -> parent)."""
@@ -151,7 +161,12 @@ def launch_transforms(path: str | Path) -> Transforms:
             continue
         args = node.get("args", "")
         where = f"{p} node {node.get('name', '?')!r}"
-        parent, child, child2parent = _static_args(shlex.split(args), where)
+        try:
+            words = shlex.split(args)
+        except ValueError as exc:
+            message = f"{where}: cannot split args {args!r} ({exc})"
+            raise RecordingError(message) from exc
+        parent, child, child2parent = _finite_static_args(words, where)
         out[child] = (parent, child2parent)
     return out
 

@@ -9,11 +9,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from rosbags.typesys import Stores, get_typestore
 
 from datasets.errors import RecordingError, TopicNotFoundError
 from datasets.render import SceneRenderer
-from datasets.sources import describe
 from datasets.rosbag import (
     RosbagSource,
     choose_base_frame,
@@ -21,6 +22,7 @@ from datasets.rosbag import (
     frame_to_base,
     launch_transforms,
 )
+from datasets.sources import describe
 from interfaces.sensor import Intrinsics, Mount, ScanGeometry, SensorDescription
 from interfaces.state import RobotState
 
@@ -404,3 +406,40 @@ def test_compressed_float_depth_decodes_through_its_quantisation_header():
         data = np.concatenate([header, png])
 
     np.testing.assert_allclose(compressed_depth(Msg(), "x"), z, rtol=1e-6)
+
+
+@settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    args=st.lists(
+        st.sampled_from(
+            [
+                "0",
+                "1.5",
+                "-2",
+                "nan",
+                "base",
+                "cam",
+                "--x",
+                "--frame-id",
+                "--child-frame-id",
+                "--qw",
+                "0.0",
+            ]
+        ),
+        max_size=11,
+    )
+)
+def test_arbitrary_static_transform_arguments_raise_only_recording_errors(tmp_path, args):
+    launch = tmp_path / "fuzz.launch"
+    launch.write_text(
+        f'<launch><node name="f" type="static_transform_publisher" args="{" ".join(args)}"/></launch>'
+    )
+    try:
+        transforms = launch_transforms(launch)
+    except RecordingError:
+        return
+    for parent, child2parent in transforms.values():
+        assert isinstance(parent, str) and child2parent.shape == (4, 4)
+        assert np.all(np.isfinite(child2parent))

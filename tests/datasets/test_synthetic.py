@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from datasets.errors import RenderError
 from datasets.render import LABEL_OBSTACLE0
@@ -150,3 +153,17 @@ def test_bad_trajectory_files_name_the_line(tmp_path, text, match):
 def test_an_empty_trajectory_cannot_be_rendered(small_scene):
     with pytest.raises(RenderError, match="no states"):
         list(render_frames(small_scene, load_preset("ideal"), []))
+
+
+@settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(content=st.text(alphabet="t,xytheao0123456789.-e\n# ", max_size=200))
+def test_arbitrary_trajectory_text_raises_only_render_errors(tmp_path, content):
+    csv = tmp_path / "fuzz.csv"
+    csv.write_text(content)
+    try:
+        states = read_trajectory_csv(csv)
+    except RenderError:
+        return
+    assert all(b.t > a.t for a, b in itertools.pairwise(states))
