@@ -93,7 +93,6 @@ def correct_velocity(
     obstacle_velocities: npt.ArrayLike | None = None,
     obstacle_accelerations: npt.ArrayLike | None = None,
     external_force: npt.ArrayLike = (0.0, 0.0),
-    previous_nominal: npt.ArrayLike | None = None,
     speed_limit: float = math.inf,
 ) -> CorrectionResult:
     """Advance the corrected velocity by one step of ``dt`` seconds (eqs. 7-10).
@@ -105,7 +104,6 @@ def correct_velocity(
         nominal_velocity: (2,) X'_e, m/s: the operator's or planner's velocity now.
         obstacle_velocities, obstacle_accelerations: (P, 2), zero for static obstacles.
         external_force: (2,) F_e, newtons.
-        previous_nominal: (2,) X'_e of the previous step (for M_e); defaults to the current one.
         speed_limit: the robot's maximum speed, m/s.
     """
     if not (dt > 0 and math.isfinite(dt)):
@@ -126,7 +124,6 @@ def correct_velocity(
         else np.asarray(obstacle_accelerations, dtype=np.float64).reshape(p, 2)
     )
     v_nom = np.asarray(nominal_velocity, dtype=np.float64).reshape(2)
-    v_nom if previous_nominal is None else np.asarray(previous_nominal, dtype=np.float64).reshape(2)
     f_e = np.asarray(external_force, dtype=np.float64).reshape(2)
     v_k = np.asarray(state.velocity, dtype=np.float64)
     u_k = np.asarray(state.increment, dtype=np.float64)
@@ -135,43 +132,50 @@ def correct_velocity(
     b_e = np.asarray(params.robot.damping)
     k_e = np.asarray(params.robot.stiffness)
 
-    terms = layer_terms(params, x_e[None, :] - x_o)  # eqs. 1-3
+    # only obstacles inside the outermost wall take part (eq. 4: zero otherwise)
+    offsets = x_e[None, :] - x_o  # eq. 2
+    inside = np.einsum("pj,pj->p", offsets, offsets) <= params.radii[0] ** 2
+    idx = np.nonzero(inside)[0]
+    terms = layer_terms(params, offsets[idx])  # eqs. 1-3
     n = terms.normal
-    rate_k, _ = radial_rates(terms, v_k[None, :] - v_o, np.zeros((p, 2)))
+    v_o_in = v_o[idx]
+    a_o_in = a_o[idx]
+    rate_k, _ = radial_rates(terms, v_k[None, :] - v_o_in, a_o_in)
     clipped = damped_rate(params, rate_k)
-    implicit = np.isclose(clipped, rate_k)  # damping linear in the new velocity
+    implicit = np.abs(clipped - rate_k) <= 1e-12  # damping linear in the new velocity
     spring = (terms.stiffness * terms.distance[:, None] - terms.spring_offset) * n
 
     # Unknown: v = X'_v,k+1. Left: sum of matrices acting on v; right: constants.
     # Robot side: M_e ((v_nom - v) - u_k)/h + B_e (v_nom - v) + K_e (d_k + h (v_nom - v))
-    diag_robot = m_e / h + b_e + k_e * h
-    lhs = np.diag(diag_robot)
+    lhs = np.diag(m_e / h + b_e + k_e * h)
     rhs = m_e * (v_nom - u_k) / h + b_e * v_nom + k_e * (d_k + h * v_nom) - f_e
-    # Obstacle side, moved to the left with a minus sign (robot side = F_e + F_o).
-    outer = n[:, :, None] * n[:, None, :]  # (P, 2, 2) n n^T
-    mass_rows = terms.mass[:, :, None] * outer / h  # diag(M) n n^T / h
-    damp_rows = np.where(implicit[:, None, None], terms.damping[:, :, None] * outer, 0.0)
-    lhs = lhs + mass_rows.sum(axis=0) + damp_rows.sum(axis=0)
-    const = (
-        terms.mass * (-(n @ v_k if p else 0.0) / h - np.einsum("pj,pj->p", n, a_o))[:, None] * n
-        if p
-        else np.zeros((0, 2))
-    )
-    if p:
-        n_dot_vo = np.einsum("pj,pj->p", n, v_o)
+    if len(idx):
+        # Obstacle side, moved to the left with a minus sign (robot side = F_e + F_o).
+        outer = n[:, :, None] * n[:, None, :]  # (P, 2, 2) n n^T
+        damping_implicit = np.where(implicit[:, None], terms.damping, 0.0)
+        lhs = lhs + ((terms.mass / h + damping_implicit)[:, :, None] * outer).sum(axis=0)
+        n_dot_vk = n @ v_k
+        n_dot_ao = np.einsum("pj,pj->p", n, a_o_in)
+        n_dot_vo = np.einsum("pj,pj->p", n, v_o_in)
+        const = terms.mass * (-n_dot_vk / h - n_dot_ao)[:, None] * n
         damp_const = np.where(
             implicit[:, None],
             -terms.damping * n_dot_vo[:, None] * n,
             terms.damping * clipped[:, None] * n,
         )
         rhs = rhs - (const + damp_const + spring).sum(axis=0)
-    v = np.linalg.solve(lhs, rhs)
+    det = lhs[0, 0] * lhs[1, 1] - lhs[0, 1] * lhs[1, 0]
+    v = np.array(
+        [
+            (lhs[1, 1] * rhs[0] - lhs[0, 1] * rhs[1]) / det,
+            (lhs[0, 0] * rhs[1] - lhs[1, 0] * rhs[0]) / det,
+        ]
+    )
 
     acceleration = (v - v_k) / h
-    rate_new, _ = radial_rates(terms, v[None, :] - v_o, np.zeros((p, 2)))
+    rate_new, accel_new = radial_rates(terms, v[None, :] - v_o_in, acceleration[None, :] - a_o_in)
     rate_used = np.where(implicit, rate_new, clipped)
-    accel_used = np.einsum("pj,pj->p", n, acceleration[None, :] - a_o) if p else np.zeros(0)
-    forces = forces_from_rates(params, terms, rate_used, accel_used)
+    forces = _expand(params, forces_from_rates(params, terms, rate_used, accel_new), idx, p)
 
     speed = float(np.hypot(*v))
     saturated = speed > speed_limit
@@ -194,6 +198,23 @@ def correct_velocity(
     )
 
 
+def _expand(params: ImpedanceParams, forces: Forces, idx: npt.NDArray[np.intp], p: int) -> Forces:
+    """Per-obstacle arrays for all P obstacles from those of the ones inside a wall."""
+    per_obstacle = np.zeros((p, 2))
+    per_obstacle[idx] = forces.per_obstacle
+    layer = np.full(p, -1, dtype=np.int64)
+    layer[idx] = forces.layer
+    penetration = np.zeros(p)
+    penetration[idx] = forces.penetration
+    return Forces(
+        per_obstacle=per_obstacle,
+        per_layer=forces.per_layer,
+        total=forces.total,
+        layer=layer,
+        penetration=penetration,
+    )
+
+
 class ImpedanceController:
     """The model with its state: call :meth:`step` once per control tick.
 
@@ -213,12 +234,10 @@ class ImpedanceController:
         self.speed_limit = speed_limit
         self.substep = substep
         self.state = CorrectionState.moving_at(initial_velocity)
-        self._previous_nominal: FloatArray | None = None
 
     def reset(self, velocity: npt.ArrayLike = (0.0, 0.0)) -> None:
         """Forget the past: the robot moves at ``velocity`` (2,) m/s."""
         self.state = CorrectionState.moving_at(velocity)
-        self._previous_nominal = None
 
     def step(
         self,
@@ -253,11 +272,9 @@ class ImpedanceController:
                 h,
                 obstacle_velocities=v_o,
                 external_force=external_force,
-                previous_nominal=self._previous_nominal,
                 speed_limit=self.speed_limit,
             )
             self.state = result.state
-            self._previous_nominal = np.asarray(nominal_velocity, dtype=np.float64).reshape(2)
             x_e = x_e + h * result.velocity
             x_o = x_o + h * v_o
         assert result is not None
