@@ -495,7 +495,7 @@ class RunReport:
             out), "robot-lost" (the link did not come back), "safety-stop" (a hazard).
         ticks: frames handled.
         stalls: times the sensor stalled (robot stopped).
-        stall_times: clock times at which each stall was detected (robot stopped).
+        stall_times: clock times at which each stall's stop command had been written.
         link_losses: times the robot link failed.
         link_loss_times: clock times at which each link loss was handled.
         duration: seconds of clock time the run took.
@@ -567,9 +567,9 @@ def run_live(
             if got is None:
                 if not stalled:
                     stalled = True
-                    loop.stalled()
+                    loop.stalled()  # the stop is written before anything else happens
                     report.stalls += 1
-                    report.stall_times.append(now)
+                    report.stall_times.append(clock.now())
                     event("stall")
                 if getattr(source, "exhausted", False):
                     report.reason = "frames"

@@ -357,6 +357,33 @@ def emulated_create2(
     return robot, emulator
 
 
+def emulator_drive_log(emulator: Any) -> list[tuple[float, float, float]]:
+    """Every Drive Direct (145) the emulator received: (``time.monotonic`` seconds, left
+    m/s, right m/s), oldest first (the emulator keeps the last 2000 commands)."""
+    import struct
+
+    offset = time.monotonic() - emulator.time
+    out = []
+    for t, command in list(emulator.received):
+        if command.opcode == 145 and len(command.data) == 4:
+            right, left = struct.unpack(">hh", command.data)
+            out.append((t + offset, left / 1000.0, right / 1000.0))
+    return out
+
+
+def first_stop_after(log: list[tuple[float, float, float]], t0: float) -> float | None:
+    """When the robot was first commanded to stand still at or after ``t0``: ``t0`` itself
+    if its last command before then was already zero, else the time of the first
+    zero-speed command after it (None if none came)."""
+    before = [entry for entry in log if entry[0] < t0]
+    if before and before[-1][1] == 0.0 and before[-1][2] == 0.0:
+        return t0
+    for t, left, right in log:
+        if t >= t0 and left == 0.0 and right == 0.0:
+            return t
+    return None
+
+
 #: Seconds between reopen attempts while the serial port is gone (the driver's
 #: default is 0.5 s; reopening a missing device is cheap, and the robot keeps its last
 #: command until the driver's stop on reconnect reaches it).
@@ -386,5 +413,7 @@ __all__ = [
     "SimRobot",
     "create2_on_port",
     "emulated_create2",
+    "emulator_drive_log",
+    "first_stop_after",
     "recorded_pose",
 ]

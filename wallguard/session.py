@@ -22,7 +22,7 @@ from interfaces.sensor import SensorDescription
 from robot.diffdrive import DiffDriveParams
 from wallguard.loop import Clock, Loop, LoopParams, RunReport, Sink, Tick, VirtualClock, run_live
 from wallguard.operator import Operator, operator_from_spec
-from wallguard.perceived import OraclePerceiver, PipelinePerceiver
+from wallguard.perceived import MultiSensorPerceiver, OraclePerceiver, PipelinePerceiver
 from wallguard.robots import SimRobot, create2_on_port, emulated_create2
 from wallguard.sources import (
     RealSenseSource,
@@ -287,6 +287,7 @@ class Session:
             else open_source(str(path))
         )
         sensor = reader.sensor
+        self._several_sensors = len(getattr(reader, "sensors", {})) > 1
         return ReplaySource(
             iter(reader), self.clock, speed=o.replay_speed, on_close=reader.close
         ), sensor
@@ -295,6 +296,10 @@ class Session:
         if self.options.perception == "oracle":
             assert self.scene is not None
             return OraclePerceiver(self.scene, self.robot.true_pose)
+        if getattr(self, "_several_sensors", False):
+            return MultiSensorPerceiver(
+                self.options.perception_params
+            )  # e.g. front and rear scanners
         if sensor is None:
             message = f"--sensor {self.sensor_spec.kind}:{self.sensor_spec.argument}: the source has no sensor description"
             raise SourceError(message)

@@ -6,7 +6,6 @@ import json
 import math
 import os
 import signal
-import struct
 import subprocess
 import sys
 import threading
@@ -17,6 +16,7 @@ from avoidance import resolve_params
 from interfaces.scene import CircleObstacle, RobotSpec, Scene
 from perception.params import PerceptionParams
 from wallguard.loop import LoopParams
+from wallguard.robots import emulator_drive_log, first_stop_after
 from wallguard.session import RobotSpec as RobotChoice
 from wallguard.session import SensorSpec, Session, SessionOptions
 
@@ -48,23 +48,14 @@ def _session(**options) -> Session:
     )
 
 
-def _drive_commands(emulator, since: float) -> list[tuple[float, int, int]]:
-    """(monotonic time, left mm/s, right mm/s) of every Drive Direct the emulator got."""
-    offset = time.monotonic() - emulator.time
-    out = []
-    for t, command in list(emulator.received):
-        if command.opcode == 145:
-            right, left = struct.unpack(">hh", command.data)
-            if t + offset >= since:
-                out.append((t + offset, left, right))
-    return out
+def _drive_commands(emulator, since: float) -> list[tuple[float, float, float]]:
+    """(monotonic time, left m/s, right m/s) of every Drive Direct the emulator got since."""
+    return [entry for entry in emulator_drive_log(emulator) if entry[0] >= since]
 
 
 def _first_stop_after(commands, t0: float) -> float:
-    for t, left, right in commands:
-        if t >= t0 and left == 0 and right == 0:
-            return t
-    return math.inf
+    stop = first_stop_after(commands, t0)
+    return math.inf if stop is None else stop
 
 
 def test_the_emulated_robot_drives_on_perception_and_ends_in_passive():

@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import platform
 import sys
 import time
@@ -233,6 +234,7 @@ def run(args: argparse.Namespace) -> int:
         )
         raise OutputError(message)
     resolutions = [parse_resolution(r) for r in args.resolutions]
+    load_before = os.getloadavg()[0]
     scene = load_scene(args.scene) if args.scene else None
     params = resolve_params(args.params)
     results: dict[str, Any] = {}
@@ -258,6 +260,11 @@ def run(args: argparse.Namespace) -> int:
     histogram(results, args.png)
     _print_table(results)
     print(f"histogram: {args.png}", file=sys.stderr)
+    print(
+        f"load average (1 min) {load_before:.2f} before, {os.getloadavg()[0]:.2f} after, on {os.cpu_count()} CPUs: "
+        "a shared machine's figures spread; compare medians and the ratio",
+        file=sys.stderr,
+    )
     if args.json is not None:
         out = {
             "benchmark": "latency",
@@ -269,7 +276,8 @@ def run(args: argparse.Namespace) -> int:
             "machine": {
                 "python": sys.version.split()[0],
                 "platform": platform.platform(),
-                "processor": platform.processor(),
+                "cpus": os.cpu_count(),
+                "load_average_1min_before_after": [load_before, os.getloadavg()[0]],
             },
             "note": "wall-clock on a shared machine: quote medians and ratios",
             "resolutions": {k: _strip_samples(v) for k, v in results.items()},

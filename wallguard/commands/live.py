@@ -21,6 +21,7 @@ from typing import Any
 
 
 def register(sub: Any) -> None:
+    from wallguard.commands.process import _set_help
     from wallguard.commands.sim import add_model_arguments
     from wallguard.operator import SPEC_HELP
     from wallguard.session import ROBOT_HELP, SENSOR_HELP
@@ -40,7 +41,12 @@ def register(sub: Any) -> None:
         "--nominal",
         help=f"the operator's intent: {SPEC_HELP}; default: the scene's for synthetic sensors, else keys",
     )
-    add_model_arguments(parser)  # --params (default: the scene's, else paper-exp2), --be, ...
+    add_model_arguments(parser)  # --params, --be, --layering, --damping
+    _set_help(
+        parser,
+        "--params",
+        "impedance parameter preset (paper-exp1, paper-exp2) or TOML file (default: the scene's, else paper-exp2)",
+    )
     parser.add_argument(
         "--perception",
         choices=("depth", "oracle"),
@@ -90,6 +96,17 @@ def register(sub: Any) -> None:
     )
     parser.add_argument(
         "--stall-for", type=float, default=math.inf, help="... for this long (default: for good)"
+    )
+    parser.add_argument(
+        "--lose-port-at",
+        type=float,
+        help="fault injection with --robot emulator: the serial port disappears this many seconds in",
+    )
+    parser.add_argument(
+        "--lose-port-for",
+        type=float,
+        default=0.05,
+        help="... for this long, seconds (default 0.05: a USB glitch)",
     )
     parser.add_argument(
         "--replay-speed", type=float, default=1.0, help="bag/seq replay speed (1 = real time)"
@@ -156,6 +173,7 @@ def run(args: argparse.Namespace) -> int:
         RobotSpec,
         SensorSpec,
         Session,
+        SessionError,
         SessionOptions,
         closed_loop_summary,
     )
@@ -233,8 +251,23 @@ def run(args: argparse.Namespace) -> int:
         events.append((name, t))
         print(f"wallguard live: {name} at t = {t - start:.2f} s", file=sys.stderr, flush=True)
 
+    if args.lose_port_at is not None and robot.kind != "emulator":
+        message = "--lose-port-at needs --robot emulator (it pulls the emulated robot's cable)"
+        raise SessionError(message)
     session = Session(sensor, robot, options, scene=scene, sinks=sinks)
     start = session.clock.now()
+    port_lost_at: list[float] = []
+    if args.lose_port_at is not None:
+        import threading
+        import time
+
+        def pull_the_cable() -> None:
+            port_lost_at.append(time.monotonic())
+            session.emulator.lose_port(args.lose_port_for)
+
+        timer = threading.Timer(args.lose_port_at, pull_the_cable)
+        timer.daemon = True
+        timer.start()
     if recording is not None:
         radius = scene.robot.radius if scene is not None else 0.17
         logger = rerun_log.RerunLogger(recording, params, robot_radius=radius, scene=scene)
@@ -258,8 +291,20 @@ def run(args: argparse.Namespace) -> int:
         if outputs is not None:
             outputs.close()
     final_mode = None
+    safety: dict[str, Any] = {}
     if session.emulator is not None:
+        from wallguard.robots import emulator_drive_log, first_stop_after
+
         final_mode = session.emulator.mode.name
+        log = emulator_drive_log(session.emulator)
+        stalled_at = getattr(session.source, "stalled_at", None)
+        if stalled_at is not None:
+            # from the moment the first missing frame was due to the robot receiving the stop
+            stop = first_stop_after(log, stalled_at)
+            safety["stall_stop_s"] = None if stop is None else stop - stalled_at
+        if port_lost_at:
+            stop = first_stop_after(log, port_lost_at[0])
+            safety["port_loss_stop_s"] = None if stop is None else stop - port_lost_at[0]
     summary: dict[str, Any] = {
         "sensor": args.sensor,
         "robot": args.robot,
@@ -276,6 +321,7 @@ def run(args: argparse.Namespace) -> int:
         summary.update(
             {k: v for k, v in closed_loop_summary(scene, ticks, report).items() if k not in summary}
         )
+    summary.update(safety)
     if final_mode is not None:
         summary["robot_mode_at_exit"] = final_mode
     if outputs is not None and ticks and not interrupted:

@@ -50,7 +50,12 @@ def register(sub: Any) -> None:
         "RealSense .bag, or ROS bag",
     )
     parser.add_argument("--out", required=True, type=Path, help="output folder")
-    add_model_arguments(parser)  # --params (default paper-exp2), --be, --layering, --damping
+    add_model_arguments(parser)  # --params, --be, --layering, --damping
+    _set_help(
+        parser,
+        "--params",
+        "impedance parameter preset (paper-exp1, paper-exp2) or TOML file (default: paper-exp2)",
+    )
     parser.add_argument(
         "--nominal",
         help=f"the operator's intent: {SPEC_HELP}, or recorded (the recording's own motion); "
@@ -61,7 +66,10 @@ def register(sub: Any) -> None:
         type=Path,
         help="sensor description TOML overriding the recording's (e.g. to give the mount)",
     )
-    parser.add_argument("--topic", help="ROS bag topic to read (default: the first usable one)")
+    parser.add_argument(
+        "--topic",
+        help="read only this ROS bag topic (default: every frame topic; several sensors are merged)",
+    )
     parser.add_argument("--perception-params", type=Path, help="perception parameter TOML file")
     parser.add_argument(
         "--perception",
@@ -95,6 +103,12 @@ def register(sub: Any) -> None:
         help=f"frames between checkpoints (default {CHECKPOINT_FRAMES}; also every {CHECKPOINT_SECONDS:g} s)",
     )
     parser.set_defaults(handler=run)
+
+
+def _set_help(parser: argparse.ArgumentParser, option: str, text: str) -> None:
+    for action in parser._actions:
+        if option in action.option_strings:
+            action.help = text
 
 
 def open_recording(args: argparse.Namespace) -> Any:
