@@ -92,9 +92,11 @@ class GridSpec:
         )
 
     def keys(self, xy: npt.NDArray[np.floating]) -> npt.NDArray[np.int64]:
-        """(N,) int64 flat keys of (N, 2) points (-1 outside the grid); numpy reference."""
-        fx = np.floor((np.asarray(xy[:, 0], dtype=np.float64) - self.x0) / self.cell)
-        fy = np.floor((np.asarray(xy[:, 1], dtype=np.float64) - self.y0) / self.cell)
+        """(N,) int64 flat keys of (N, 2) points (-1 outside the grid), float64; the
+        float32 depth passes may round a point on a cell border to the other side."""
+        inv = 1.0 / self.cell  # as the compiled passes
+        fx = np.floor((np.asarray(xy[:, 0], dtype=np.float64) - self.x0) * inv)
+        fy = np.floor((np.asarray(xy[:, 1], dtype=np.float64) - self.y0) * inv)
         inside = (fx >= 0) & (fy >= 0) & (fx < self.nx) & (fy < self.ny)
         out = np.full(fx.shape, -1, dtype=np.int64)
         out[inside] = fx[inside].astype(np.int64) * self.ny + fy[inside].astype(np.int64)
@@ -461,6 +463,7 @@ def depth_cell_stats(
 @nb.njit(cache=True, fastmath=True, nogil=True)
 def all_depth_points(
     depth: Any,
+    keys: Any,
     inv_scale: float,
     zmin: float,
     zmax: float,
@@ -468,10 +471,16 @@ def all_depth_points(
     ray_y: Any,
     m: Any,
     out_xyz: Any,
+    out_keys: Any,
 ) -> int:
     """Every valid pixel's point in the (levelled) base frame (for visualisation).
 
-    Writes rows [0, n) of ``out_xyz`` ((H*W, 3) float32, metres, x, y, height); returns n.
+    Args:
+        keys: (H, W) int32 cell keys of the frame from :func:`depth_cells` (the same
+            compiled arithmetic, so a point's cell here is its cell in the pipeline).
+
+    Writes rows [0, n) of ``out_xyz`` ((H*W, 3) float32, metres, x, y, height) and of
+    ``out_keys`` ((H*W,) int32, the cell key, -1 outside the height band); returns n.
     """
     h_px, w_px = depth.shape
     sc = np.float32(inv_scale)
@@ -494,6 +503,7 @@ def all_depth_points(
             out_xyz[n, 0] = tx + z * (c0 + r00 * ax)
             out_xyz[n, 1] = ty + z * (c1 + r10 * ax)
             out_xyz[n, 2] = tz + z * (c2 + r20 * ax)
+            out_keys[n] = keys[v, u]
             n += 1
     return n
 
@@ -514,6 +524,7 @@ def cloud_cell_stats(
     count: Any,
     cells: Any,
     touched: Any,
+    out_keys: Any,
 ) -> Any:
     """Bin a point cloud in one pass: range limits, transform, height band, per-cell
     counts and statistics (as :func:`depth_cell_stats`, one block).
@@ -525,6 +536,8 @@ def cloud_cell_stats(
         hmin, hmax: height band, metres (-inf, inf keeps every height).
         count: (n_cells,) int32, zero on entry; cells: (n_cells, 12) float32;
             touched: (n_cells,) int32.
+        out_keys: (N,) int32, receives each point's cell key (-2: no data or out of
+            range, -1: outside the band or the grid).
 
     Returns:
         (n_valid, n_points, n_touched): points with data within range, obstacle points,
@@ -539,6 +552,7 @@ def cloud_cell_stats(
     n_valid = 0
     n_touched = 0
     for i in range(points.shape[0]):
+        out_keys[i] = -2
         qx = np.float64(points[i, 0])
         qy = np.float64(points[i, 1])
         qz = np.float64(points[i, 2])
@@ -546,6 +560,7 @@ def cloud_cell_stats(
         if not (r2 >= rmin2 and r2 <= rmax2):  # False for NaN and inf too
             continue
         n_valid += 1
+        out_keys[i] = -1
         hq = r20 * qx + r21 * qy + r22 * qz + tz
         if not (hq >= hmin and hq <= hmax):
             continue
@@ -556,6 +571,7 @@ def cloud_cell_stats(
         if not (gx >= 0 and gy >= 0 and gx < nx and gy < ny):
             continue
         key = np.int64(gx) * ny + np.int64(gy)
+        out_keys[i] = key
         # the cell table is float32, like the depth path's
         x, y, h = np.float32(px), np.float32(py), np.float32(hq)
         d2 = x * x + y * y

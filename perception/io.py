@@ -77,7 +77,7 @@ def read_cloud(path: str | Path) -> np.ndarray[Any, Any]:
 
     with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
         cloud = o3d.io.read_point_cloud(
-            str(p), format=suffix[1:], remove_nan_points=False, remove_infinite_points=False
+            p, format=suffix[1:], remove_nan_points=False, remove_infinite_points=False
         )
     points = np.asarray(cloud.points, dtype=np.float64)
     if points.shape[0] == 0:

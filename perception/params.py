@@ -12,7 +12,7 @@ Parameter file (TOML; every field optional, defaults shown)::
     scan_min_cluster_points = 3  # a cluster of a 2-D scan needs this many returns
     connectivity = 8           # cells touching at corners (8) or only at sides (4) connect
     max_grid_cells = 4000000   # refuse grids larger than this (voxel too small for the range)
-    threads = 0                # row blocks of a depth image processed in parallel (0: one per core)
+    threads = 1                # threads for the depth passes (0: one per core; 1 is the most predictable)
 
     [ground]                   # ground = "auto": floor-plane estimation
     inlier_distance = 0.02     # m, a sample this close to the plane is floor
@@ -182,7 +182,7 @@ class PerceptionParams:
     scan_min_cluster_points: int = 3
     connectivity: Connectivity = 8
     max_grid_cells: int = 4_000_000
-    threads: int = 0
+    threads: int = 1
     ground: GroundParams = field(default_factory=GroundParams)
     tracking: TrackingParams = field(default_factory=TrackingParams)
 

@@ -134,15 +134,10 @@ class PerceptionResult:
         return self._lazy.get()[1]
 
 
-def _label_points(
-    points: npt.NDArray[np.float32], clusters: Clusters, hmin: float, hmax: float
-) -> npt.NDArray[np.int32]:
-    keys = clusters.spec.keys(points[:, :2])
-    in_band = (points[:, 2] >= hmin) & (points[:, 2] <= hmax) & (keys >= 0)
-    labels = np.full(points.shape[0], -1, dtype=np.int32)
+def _labels_of_keys(keys: npt.NDArray[np.int32], clusters: Clusters) -> npt.NDArray[np.int32]:
+    """Detection index of each point from its cell key (-1 for none)."""
     per_cell = clusters.cell_detection()
-    labels[in_band] = per_cell[keys[in_band]]
-    return labels
+    return np.where(keys >= 0, per_cell[np.maximum(keys, 0)], -1).astype(np.int32)
 
 
 def _sensor_difference(a: SensorDescription, b: SensorDescription) -> str:
@@ -406,12 +401,34 @@ class Pipeline:
         marks.append(time.perf_counter_ns())
 
         def compute() -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int32]]:
-            out = np.empty((view.size, 3), dtype=np.float32)
-            k = grid_mod.all_depth_points(
-                view, inv_scale, zmin, zmax, rays.ray_x, rays.ray_y, m, out
+            # pass 1 again, the same compiled code: each point gets the pipeline's cell
+            keys = np.empty(view.shape, dtype=np.int32)
+            rows = np.empty(view.shape[0], dtype=np.int32)
+            grid_mod.depth_cells(
+                view,
+                inv_scale,
+                zmin,
+                zmax,
+                rays.ray_x,
+                rays.ray_y,
+                m,
+                hmin,
+                hmax,
+                spec.x0,
+                spec.y0,
+                1.0 / spec.cell,
+                spec.nx,
+                spec.ny,
+                keys,
+                rows,
+                1,
             )
-            pts = out[:k].copy()
-            return pts, _label_points(pts, clusters, hmin, hmax)
+            out = np.empty((view.size, 3), dtype=np.float32)
+            out_keys = np.empty(view.size, dtype=np.int32)
+            k = grid_mod.all_depth_points(
+                view, keys, inv_scale, zmin, zmax, rays.ray_x, rays.ray_y, m, out, out_keys
+            )
+            return out[:k].copy(), _labels_of_keys(out_keys[:k], clusters)
 
         return self._finish(
             frame,
@@ -554,6 +571,7 @@ class Pipeline:
     ) -> PerceptionResult:
         m = np.ascontiguousarray(sensor2base[:3], dtype=np.float64)
         bins = self._bin_buffers(spec, 1)
+        point_keys = np.empty(points.shape[0], dtype=np.int32)
         n_valid, n, n_touched = grid_mod.cloud_cell_stats(
             points,
             m,
@@ -569,6 +587,7 @@ class Pipeline:
             bins[0][0],
             bins[1][0],
             bins[2][0],
+            point_keys,
         )
         marks.append(time.perf_counter_ns())
         marks.append(time.perf_counter_ns())  # voxel: binned in the same pass
@@ -582,11 +601,10 @@ class Pipeline:
         marks.append(time.perf_counter_ns())
 
         def compute() -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int32]]:
-            p = np.asarray(points, dtype=np.float64)
-            r = np.linalg.norm(p, axis=1)
-            valid = np.isfinite(r) & (r >= rmin) & (r <= rmax)
-            pts = (p[valid] @ m[:, :3].T + m[:, 3]).astype(np.float32)
-            return pts, _label_points(pts, clusters, hmin, hmax)
+            valid = point_keys >= -1  # the compiled pass's verdict (-2: no data)
+            p = np.asarray(points, dtype=np.float64)[valid]
+            pts = (p @ m[:, :3].T + m[:, 3]).astype(np.float32)
+            return pts, _labels_of_keys(point_keys[valid], clusters)
 
         return self._finish(
             frame,
@@ -696,6 +714,7 @@ def detect(
         count,
         cells,
         touched,
+        np.empty(pts.shape[0], dtype=np.int32),
     )
     clusters = cluster(
         cells,

@@ -72,8 +72,9 @@ def scan_points(frame: ScanFrame) -> tuple[npt.NDArray[np.float64], float, float
     directions = beam_directions(float(frame.angle_min), float(frame.angle_increment), ranges.size)
     lo = max(float(frame.range_min), frame.sensor.min_range)
     hi = min(float(frame.range_max), frame.sensor.max_range)
-    points = np.zeros((ranges.size, 3))
-    points[:, 0] = ranges * directions[:, 0]
-    points[:, 1] = ranges * directions[:, 1]
-    points[~np.isfinite(ranges)] = np.nan
+    points = np.full((ranges.size, 3), np.nan)
+    finite = np.isfinite(ranges)
+    points[finite, 0] = ranges[finite] * directions[finite, 0]
+    points[finite, 1] = ranges[finite] * directions[finite, 1]
+    points[finite, 2] = 0.0
     return points, lo, hi

@@ -41,6 +41,11 @@ class Box:
         m.translate((self.center[0], self.center[1], 0.0))
         return m
 
+    def footprint_distance(self, point: npt.ArrayLike) -> float:
+        """Ground-plane distance of ``point`` from the footprint (0 inside), metres."""
+        p = np.asarray(point, dtype=np.float64)
+        return float(np.linalg.norm(p - self.nearest((float(p[0]), float(p[1])))))
+
     def nearest(self, point: tuple[float, float] = (0.0, 0.0)) -> npt.NDArray[np.float64]:
         """The footprint's point nearest ``point`` (exact)."""
         c, s = math.cos(self.yaw), math.sin(self.yaw)
@@ -64,9 +69,14 @@ class Cylinder:
         m.translate((self.center[0], self.center[1], self.height / 2))
         return m
 
+    def footprint_distance(self, point: npt.ArrayLike) -> float:
+        """Ground-plane distance of ``point`` from the footprint (0 inside), metres."""
+        r = float(np.linalg.norm(np.asarray(point, dtype=np.float64) - np.array(self.center)))
+        return max(0.0, r - self.radius)
+
     def nearest(self, point: tuple[float, float] = (0.0, 0.0)) -> npt.NDArray[np.float64]:
-        """The footprint's point nearest ``point`` (exact for the true circle; the mesh is
-        a 256-gon, within 0.01 % of the radius)."""
+        """The footprint's point nearest ``point`` outside it (exact for the true circle;
+        the mesh is a 256-gon, within 0.01 % of the radius)."""
         c = np.array(self.center)
         d = np.array(point) - c
         return c + self.radius * d / np.linalg.norm(d)

@@ -174,7 +174,10 @@ def render_room(sensor: Any, n_frames: int, seed: int = 0) -> list[npt.NDArray[n
     k = np.array([[intr.fx, 0.0, intr.cx + 0.5], [0.0, intr.fy, intr.cy + 0.5], [0.0, 0.0, 1.0]])
     base2optical = np.linalg.inv(sensor.mount.optical2base())
     rays = scene.create_rays_pinhole(
-        o3d.core.Tensor(k), o3d.core.Tensor(base2optical), intr.width, intr.height
+        o3d.core.Tensor.from_numpy(k),
+        o3d.core.Tensor.from_numpy(base2optical),
+        intr.width,
+        intr.height,
     )
     z = scene.cast_rays(rays)["t_hit"].numpy().astype(np.float64)
     valid = np.isfinite(z) & (z <= MAX_RANGE)

@@ -60,6 +60,9 @@ def perceive_file(
     """The JSON document of one frame file (see the README's ``wallguard perceive``)."""
     from dataclasses import replace
 
+    import numpy as np
+
+    from interfaces.frames import DepthFrame
     from perception.io import load_frame, load_sensor
     from perception.params import PerceptionParams
     from perception.pipeline import Pipeline
@@ -69,6 +72,13 @@ def perceive_file(
     # One frame has no history: report tracks at once.
     params = replace(params, tracking=replace(params.tracking, confirm_frames=1))
     frame = load_frame(path, sensor, cloud_frame=cloud_frame)  # type: ignore[arg-type]
+    # Load (or compile) the kernels on a blank frame first, so that the reported stage
+    # timings are those of a running pipeline, not of its start-up.
+    warm = Pipeline(sensor, params)
+    if isinstance(frame, DepthFrame):
+        warm.process(replace(frame, depth=np.zeros_like(frame.depth)))
+    else:
+        warm.process(replace(frame, points=np.full((1, 3), np.nan)))
     result = Pipeline(sensor, params).process(frame)
     return {
         "input": str(path),

@@ -1,0 +1,268 @@
+"""Frame and sensor files, ``wallguard perceive`` and ``wallguard bench perception``."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+import open3d as o3d
+import pytest
+from perception_synthetic import Box, Cylinder, camera_sensor, render, to_uint16
+
+from interfaces.sensor import OPTICAL2BODY, SensorFileError
+from perception.errors import InputFileError
+from perception.io import load_frame, load_sensor, read_cloud, read_depth_image
+from wallguard.cli import main
+
+SHAPES = [Box((1.8, 0.4), (0.3, 0.3), 0.5), Cylinder((2.6, -0.5), 0.2, 0.8)]
+
+
+@pytest.fixture
+def scene_files(tmp_path: Path) -> dict[str, Path]:
+    """A rendered frame as PNG (mm), TIFF (float m), NPY, PCD and PLY, and its sensor file."""
+    sensor = camera_sensor()
+    depth = render(SHAPES, sensor).depth
+    files = {"sensor": tmp_path / "sensor.toml", "png": tmp_path / "frame.png"}
+    sensor.save(files["sensor"])
+    cv2.imwrite(str(files["png"]), to_uint16(depth))
+    files["tiff"] = tmp_path / "frame.tiff"
+    cv2.imwrite(str(files["tiff"]), depth.astype(np.float32))
+    files["npy"] = tmp_path / "frame.npy"
+    np.save(files["npy"], depth)
+    intr = sensor.intrinsics
+    assert intr is not None
+    u, v = np.meshgrid(np.arange(intr.width), np.arange(intr.height))
+    z = depth.astype(np.float64)
+    optical = np.stack([(u - intr.cx) / intr.fx * z, (v - intr.cy) / intr.fy * z, z], axis=-1)
+    body = optical[z > 0] @ OPTICAL2BODY.T
+    cloud_sensor = tmp_path / "cloud.toml"
+    cloud_sensor.write_text(files["sensor"].read_text().replace('kind = "depth"', 'kind = "cloud"'))
+    files["cloud_sensor"] = cloud_sensor
+    for suffix in ("pcd", "ply"):
+        files[suffix] = tmp_path / f"frame.{suffix}"
+        o3d.io.write_point_cloud(
+            str(files[suffix]), o3d.geometry.PointCloud(o3d.utility.Vector3dVector(body))
+        )
+    return files
+
+
+def test_depth_images_read_as_stored(scene_files: dict[str, Path]) -> None:
+    png = read_depth_image(scene_files["png"])
+    tiff = read_depth_image(scene_files["tiff"])
+    npy = read_depth_image(scene_files["npy"])
+    assert png.dtype == np.uint16 and tiff.dtype == np.float32 and npy.dtype == np.float32
+    assert png.shape == tiff.shape == npy.shape == (480, 640)
+    np.testing.assert_allclose(png / 1000.0, tiff, atol=6e-4)
+
+
+def test_clouds_read_as_n_by_3_metres(scene_files: dict[str, Path]) -> None:
+    a, b = read_cloud(scene_files["pcd"]), read_cloud(scene_files["ply"])
+    assert a.shape == b.shape and a.shape[1] == 3
+    np.testing.assert_allclose(a, b, atol=1e-6)
+
+
+def test_bad_frame_files_are_refused_naming_the_file(tmp_path: Path) -> None:
+    colour = tmp_path / "colour.png"
+    cv2.imwrite(str(colour), np.zeros((4, 4, 3), np.uint8))
+    with pytest.raises(
+        InputFileError, match=r"colour.png: a depth image has one channel, .* \(4, 4, 3\)"
+    ):
+        read_depth_image(colour)
+    eight = tmp_path / "eight.png"
+    cv2.imwrite(str(eight), np.zeros((4, 4), np.uint8))
+    with pytest.raises(InputFileError, match=r"eight.png: depth must be uint16 .* got uint8"):
+        read_depth_image(eight)
+    broken = tmp_path / "broken.png"
+    broken.write_bytes(b"\x89PNG not really")
+    with pytest.raises(
+        InputFileError, match=r"broken\.png: OpenCV cannot decode it as a PNG image"
+    ):
+        read_depth_image(broken)
+    bad_npy = tmp_path / "bad.npy"
+    bad_npy.write_bytes(b"nope")
+    with pytest.raises(InputFileError, match=r"bad.npy: not a readable .npy array"):
+        read_depth_image(bad_npy)
+    bad_pcd = tmp_path / "bad.pcd"
+    bad_pcd.write_text("garbage\n")
+    with pytest.raises(InputFileError, match=r"bad.pcd: no points read"):
+        read_cloud(bad_pcd)
+    with pytest.raises(FileNotFoundError, match=r"missing\.png"):
+        read_depth_image(tmp_path / "missing.png")
+    jpg = tmp_path / "x.jpg"
+    jpg.write_bytes(b"")
+    with pytest.raises(InputFileError, match=r"unsupported input type '.jpg'"):
+        load_frame(jpg, camera_sensor())
+
+
+def test_a_file_of_the_wrong_kind_for_the_sensor_is_refused(scene_files: dict[str, Path]) -> None:
+    with pytest.raises(
+        InputFileError,
+        match=r"frame\.pcd is a point cloud but the sensor description has kind 'depth'",
+    ):
+        load_frame(scene_files["pcd"], load_sensor(scene_files["sensor"]))
+    with pytest.raises(
+        InputFileError, match="is a depth image but the sensor description has kind 'cloud'"
+    ):
+        load_frame(scene_files["png"], load_sensor(scene_files["cloud_sensor"]))
+
+
+SENSOR = """kind = "depth"
+depth_scale = 1000.0
+{extra}
+[intrinsics]
+width = 640
+height = 480
+fx = {fx}
+fy = 525.0
+cx = 319.5
+cy = 239.5
+
+[mount]
+{mount}
+"""
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        (
+            SENSOR.format(extra="", fx="525.0", mount="z = 0.5").replace('kind = "depth"\n', ""),
+            r"missing field 'kind'",
+        ),
+        (
+            SENSOR.format(extra="", fx='"525"', mount="z = 0.5"),
+            r"\[intrinsics\]: field 'fx' must be a number, got '525'",
+        ),
+        (
+            SENSOR.format(extra="", fx="525.0", mount="z = 0.5").replace("width = 640\n", ""),
+            r"\[intrinsics\]: missing field 'width'",
+        ),
+        (
+            SENSOR.format(extra="ground = 'sideways'", fx="525.0", mount="z = 0.5"),
+            r"ground must be 'known' or 'auto'",
+        ),
+        (
+            SENSOR.format(
+                extra="",
+                fx="525.0",
+                mount="rotation = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 2.0]]",
+            ),
+            r"not a rotation matrix",
+        ),
+        (
+            SENSOR.format(extra="", fx="525.0", mount="rotation = [[1.0, 0.0], [0.0, 1.0]]"),
+            r"'rotation' must be 3x3",
+        ),
+        (
+            SENSOR.format(extra="", fx="525.0", mount="height = 0.5"),
+            r"\[mount\]: unknown field\(s\) \['height'\]",
+        ),
+        ("kind = \n", "not valid TOML"),
+    ],
+)
+def test_sensor_file_errors_name_the_file_and_the_field(
+    tmp_path: Path, text: str, match: str
+) -> None:
+    path = tmp_path / "sensor.toml"
+    path.write_text(text)
+    with pytest.raises(SensorFileError, match=match) as info:
+        load_sensor(path)
+    assert "sensor.toml" in str(info.value)
+
+
+def test_a_sensor_file_with_a_noise_table_is_accepted(tmp_path: Path) -> None:
+    path = tmp_path / "kinect.toml"
+    path.write_text(
+        SENSOR.format(extra="", fx="525.0", mount="z = 0.5") + "\n[noise]\nsigma0 = 0.0012\n"
+    )
+    assert load_sensor(path).intrinsics.fx == 525.0  # type: ignore[union-attr]
+
+
+# -- wallguard perceive -----------------------------------------------------------------
+
+
+@pytest.mark.parametrize("kind", ["png", "tiff", "npy", "pcd", "ply"])
+def test_perceive_writes_the_obstacles_of_a_frame_as_json(
+    scene_files: dict[str, Path], tmp_path: Path, kind: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "obstacles.json"
+    sensor = scene_files["cloud_sensor" if kind in ("pcd", "ply") else "sensor"]
+    assert (
+        main(["perceive", str(scene_files[kind]), "--sensor", str(sensor), "--json", str(out)]) == 0
+    )
+    doc = json.loads(out.read_text())
+    assert set(doc) >= {"obstacles", "ground_plane", "timings_ms"}
+    assert doc["ground_plane"] == [0.0, 0.0, 1.0, 0.0]
+    assert set(doc["timings_ms"]) == {"ground", "deproject", "voxel", "cluster", "track", "total"}
+    assert len(doc["obstacles"]) == 2
+    for o, shape in zip(sorted(doc["obstacles"], key=lambda o: math.hypot(*o["nearest"])), SHAPES):
+        assert set(o) == {"id", "nearest", "centroid", "extent", "height", "n_points"}
+        assert np.linalg.norm(np.array(o["nearest"]) - shape.nearest()) < 0.05
+        assert o["height"] == pytest.approx(shape.height, abs=0.02)
+    assert f"wrote {out}" in capsys.readouterr().out
+
+
+def test_perceive_prints_the_json_without_an_output_file(
+    scene_files: dict[str, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["perceive", str(scene_files["png"]), "--sensor", str(scene_files["sensor"])]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert len(doc["obstacles"]) == 2
+
+
+def test_perceive_errors_exit_2_and_leave_an_earlier_output_alone(
+    scene_files: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "obstacles.json"
+    out.write_text('{"earlier": true}\n')
+    bad = tmp_path / "bad.toml"
+    bad.write_text('kind = "depth"\n[intrinsics]\nwidth = 640\n')
+    rc = main(["perceive", str(scene_files["png"]), "--sensor", str(bad), "--json", str(out)])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert (
+        err.startswith("wallguard perceive: error: ")
+        and "bad.toml [intrinsics]: missing field 'height'" in err
+    )
+    small = tmp_path / "small.png"
+    cv2.imwrite(str(small), np.zeros((240, 320), np.uint16))
+    assert (
+        main(["perceive", str(small), "--sensor", str(scene_files["sensor"]), "--json", str(out)])
+        == 2
+    )
+    assert "320x240 (WxH) but the sensor's intrinsics are for 640x480" in capsys.readouterr().err
+    assert out.read_text() == '{"earlier": true}\n'
+    assert list(tmp_path.glob(".obstacles.json.tmp*")) == []
+
+
+# -- wallguard bench perception ---------------------------------------------------------
+
+
+def test_the_benchmark_reports_both_pipelines_and_whether_they_agree(tmp_path: Path) -> None:
+    """The structure and the agreement, on a few frames (figures come from the command)."""
+    out = tmp_path / "bench.json"
+    args = [
+        "bench",
+        "perception",
+        "--frames",
+        "3",
+        "--reference-frames",
+        "2",
+        "--resolutions",
+        "320x240",
+        "--json",
+        str(out),
+    ]
+    assert main(args) == 0
+    doc = json.loads(out.read_text())
+    for key in ("ours", "open3d_reference"):
+        assert doc[key]["p50_ms"] > 0 and doc[key]["p99_ms"] >= doc[key]["p50_ms"]
+    assert doc["speedup_p50"] == pytest.approx(
+        doc["open3d_reference"]["p50_ms"] / doc["ours"]["p50_ms"]
+    )
+    assert doc["same_obstacles"] is True
+    assert set(doc["resolutions"]) == {"320x240"}
+    assert main(["bench", "perception", "--resolutions", "100x100"]) == 2
