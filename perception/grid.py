@@ -162,7 +162,7 @@ N_CELL_STATS = 12
 
 
 @nb.njit(cache=True, fastmath=True, nogil=True)
-def _depth_cells_block(
+def depth_cells_serial(
     depth: Any,
     inv_scale: float,
     zmin: float,
@@ -180,6 +180,8 @@ def _depth_cells_block(
     out: Any,
     row_count: Any,
 ) -> int:
+    """Pass 1 on one band of rows, in the calling thread (see :func:`depth_cells`);
+    ``row_count`` as there. Returns the number of valid pixels."""
     h_px, w_px = depth.shape
     f0 = np.float32(0.0)
     zmin32 = np.float32(zmin)
@@ -275,7 +277,7 @@ def depth_cells(
     for b in nb.prange(n_blocks):
         lo = b * h_px // n_blocks
         hi = (b + 1) * h_px // n_blocks
-        totals[b] = _depth_cells_block(
+        totals[b] = depth_cells_serial(
             depth[lo:hi],
             inv_scale,
             zmin,
@@ -297,7 +299,7 @@ def depth_cells(
 
 
 @nb.njit(cache=True, fastmath=True, nogil=True)
-def _depth_stats_block(
+def depth_cell_stats_serial(
     depth: Any,
     keys: Any,
     row_count: Any,
@@ -310,6 +312,9 @@ def _depth_stats_block(
     touched: Any,
     n_touched: int,
 ) -> int:
+    """Pass 2 on one band of rows, in the calling thread (see :func:`depth_cell_stats`),
+    into one table (``count``, ``cells``, ``touched`` 1-D/2-D, that of one thread),
+    continuing from ``n_touched`` touched cells; returns the new number."""
     h_px, w_px = depth.shape
     sc = np.float32(inv_scale)
     r00, r01, r02, tx = m[0, 0], m[0, 1], m[0, 2], m[0, 3]
@@ -444,7 +449,7 @@ def depth_cell_stats(
         lo = b * h_px // n_blocks
         hi = (b + 1) * h_px // n_blocks
         t = nb.get_thread_id()  # each thread adds its bands to its own table
-        nt[t] = _depth_stats_block(
+        nt[t] = depth_cell_stats_serial(
             depth[lo:hi],
             keys[lo:hi],
             row_count[lo:hi],

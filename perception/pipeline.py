@@ -354,40 +354,22 @@ class Pipeline:
         keys_img = self._buffer("keys_img", view.shape, np.int32)
         row_count = self._buffer("row_count", (view.shape[0],), np.int32)
         bins = self._bin_buffers(spec, self._n_threads)
-        with grid_mod.parallel_bands(self._n_threads):
-            n_valid = grid_mod.depth_cells(
-                view,
-                inv_scale,
-                zmin,
-                zmax,
-                rays.ray_x,
-                rays.ray_y,
-                m,
-                hmin,
-                hmax,
-                spec.x0,
-                spec.y0,
-                1.0 / spec.cell,
-                spec.nx,
-                spec.ny,
-                keys_img,
-                row_count,
-                self._n_blocks,
-            )
+        pass1 = (
+            view, inv_scale, zmin, zmax, rays.ray_x, rays.ray_y, m, hmin, hmax,
+            spec.x0, spec.y0, 1.0 / spec.cell, spec.nx, spec.ny, keys_img, row_count,
+        )  # fmt: skip
+        pass2 = (view, keys_img, row_count, inv_scale, rays.ray_x, rays.ray_y, m)
+        if self._n_threads == 1:  # no thread pool at all: the most predictable
+            n_valid = grid_mod.depth_cells_serial(*pass1)
             marks.append(time.perf_counter_ns())
-
             # voxel: per-cell counts and statistics of the obstacle points
-            n_touched = grid_mod.depth_cell_stats(
-                view,
-                keys_img,
-                row_count,
-                inv_scale,
-                rays.ray_x,
-                rays.ray_y,
-                m,
-                *bins,
-                self._n_blocks,
-            )
+            count, cells, touched = bins
+            n_touched = grid_mod.depth_cell_stats_serial(*pass2, count[0], cells[0], touched[0], 0)
+        else:
+            with grid_mod.parallel_bands(self._n_threads):
+                n_valid = grid_mod.depth_cells(*pass1, self._n_blocks)
+                marks.append(time.perf_counter_ns())
+                n_touched = grid_mod.depth_cell_stats(*pass2, *bins, self._n_blocks)
         n = int(bins[0][0, bins[2][0, :n_touched]].sum())
         marks.append(time.perf_counter_ns())
 
@@ -404,25 +386,10 @@ class Pipeline:
             # pass 1 again, the same compiled code: each point gets the pipeline's cell
             keys = np.empty(view.shape, dtype=np.int32)
             rows = np.empty(view.shape[0], dtype=np.int32)
-            grid_mod.depth_cells(
-                view,
-                inv_scale,
-                zmin,
-                zmax,
-                rays.ray_x,
-                rays.ray_y,
-                m,
-                hmin,
-                hmax,
-                spec.x0,
-                spec.y0,
-                1.0 / spec.cell,
-                spec.nx,
-                spec.ny,
-                keys,
-                rows,
-                1,
-            )
+            grid_mod.depth_cells_serial(
+                view, inv_scale, zmin, zmax, rays.ray_x, rays.ray_y, m, hmin, hmax,
+                spec.x0, spec.y0, 1.0 / spec.cell, spec.nx, spec.ny, keys, rows,
+            )  # fmt: skip
             out = np.empty((view.size, 3), dtype=np.float32)
             out_keys = np.empty(view.size, dtype=np.int32)
             k = grid_mod.all_depth_points(
