@@ -192,6 +192,11 @@ class SceneRenderer:
         self._built_at = key
         return raycaster
 
+    def raycasting_scene(self, t: float = 0.0) -> Any:
+        """The Open3D ``RaycastingScene`` of the scene at time ``t`` (geometry ids map to
+        labels in the order of :meth:`meshes`); for distance queries and timing."""
+        return self._scene_at(t)
+
     def _labels(self, geometry_ids: npt.NDArray[np.uint32]) -> npt.NDArray[np.uint16]:
         # misses carry INVALID_ID = 2**32 - 1; the LUT's last entry is LABEL_NONE
         last = np.uint32(len(self._gid_to_label) - 1)

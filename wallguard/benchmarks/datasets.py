@@ -71,8 +71,9 @@ def run(args: argparse.Namespace) -> int:
     rng = np.random.default_rng(0)
     scan = load_preset("hokuyo-urg04lx").sensor
     timings: dict[str, list[float]] = {
-        k: [] for k in ("render", "render_incidence", "noise", "truth", "scan")
+        k: [] for k in ("render", "cast_rays", "render_incidence", "noise", "truth", "scan")
     }
+    raycaster = renderer.raycasting_scene()
     for i, state in enumerate(states):
         t0 = time.perf_counter()
         exact = renderer.depth(sensor, state, incidence=False)
@@ -85,12 +86,17 @@ def run(args: argparse.Namespace) -> int:
         t4 = time.perf_counter()
         renderer.scan(scan, state)
         t5 = time.perf_counter()
+        rays = _rays(sensor, state)
+        t6 = time.perf_counter()
+        raycaster.cast_rays(rays)
+        t7 = time.perf_counter()
         if i >= args.warmup:
             timings["render"].append(t1 - t0)
             timings["render_incidence"].append(t2 - t1)
             timings["noise"].append(t3 - t2)
             timings["truth"].append(t4 - t3)
             timings["scan"].append(t5 - t4)
+            timings["cast_rays"].append(t7 - t6)
     read: list[float] = []
     decode: list[float] = []
     with tempfile.TemporaryDirectory(prefix="wallguard-bench-") as tmp:
@@ -117,6 +123,7 @@ def run(args: argparse.Namespace) -> int:
     figures["decode_share_of_read"] = (
         figures["png_decode"]["p50_ms"] / figures["tum_read"]["p50_ms"]
     )
+    figures["render_over_cast_rays"] = figures["render"]["p50_ms"] / figures["cast_rays"]["p50_ms"]
     intr = sensor.intrinsics
     figures["setup"] = {
         "scene": scene.name,
@@ -131,6 +138,7 @@ def run(args: argparse.Namespace) -> int:
     }
     rows = [
         ("render depth + labels (exact)", "render"),
+        ("  of which Open3D cast_rays alone", "cast_rays"),
         ("render + incidence cosines", "render_incidence"),
         ("noise model", "noise"),
         ("ground truth (fcl)", "truth"),
@@ -147,6 +155,7 @@ def run(args: argparse.Namespace) -> int:
     for label, key in rows:
         print(f"{label:44s} {figures[key]['p50_ms']:8.2f} {figures[key]['p95_ms']:8.2f}")
     print(
+        f"render / bare cast_rays = {figures['render_over_cast_rays']:.2f}; "
         f"PNG decode is {100 * figures['decode_share_of_read']:.0f} % of a TUM frame read "
         f"(mean PNG {png_bytes / 1024:.0f} KiB)"
     )
@@ -155,3 +164,18 @@ def run(args: argparse.Namespace) -> int:
         tmp_json.write_text(json.dumps(figures, indent=2) + "\n", encoding="utf-8")
         tmp_json.replace(args.json)
     return 0
+
+
+def _rays(sensor: Any, state: Any) -> Any:
+    """The renderer's camera rays at ``state`` (to time ``cast_rays`` alone)."""
+    import open3d as o3d
+
+    from datasets.render import optical2world
+
+    intr = sensor.intrinsics
+    k = np.array([[intr.fx, 0.0, intr.cx + 0.5], [0.0, intr.fy, intr.cy + 0.5], [0.0, 0.0, 1.0]])
+    world2cam = np.linalg.inv(optical2world(sensor, state))
+    tensor: Any = o3d.core.Tensor
+    return o3d.t.geometry.RaycastingScene.create_rays_pinhole(
+        tensor(k), tensor(world2cam), intr.width, intr.height
+    )
