@@ -21,7 +21,7 @@ from perception.grid import GridSpec
 from perception.ground import GroundEstimator, GroundStatus, GroundUpdate
 from perception.mount import BASE_FLOOR, Plane, level_transform
 from perception.params import GroundParams, PerceptionParams, TrackingParams
-from perception.pipeline import STAGES, PerceptionResult, Pipeline, detect
+from perception.pipeline import STAGES, PerceptionResult, Pipeline, detect, warm_up
 from perception.tracking import Tracker
 
 __all__ = [
@@ -48,4 +48,5 @@ __all__ = [
     "detect",
     "level_transform",
     "rays_for",
+    "warm_up",
 ]

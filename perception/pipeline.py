@@ -140,6 +140,57 @@ def _labels_of_keys(keys: npt.NDArray[np.int32], clusters: Clusters) -> npt.NDAr
     return np.where(keys >= 0, per_cell[np.maximum(keys, 0)], -1).astype(np.int32)
 
 
+_WARM = False
+
+
+def warm_up() -> float:
+    """Load (or compile, the first time on a machine) every compiled kernel of the hot
+    path on tiny inputs: uint16 depth, float64 clouds, tracks, RANSAC. Called once per
+    process by the first :class:`Pipeline`, so that no frame pays for it (a float depth
+    image still loads its own specialisation on its first frame). Returns the seconds
+    it took."""
+    global _WARM
+    started = time.perf_counter()
+    from interfaces.sensor import Intrinsics
+    from perception.clusters import cluster_kernel
+    from perception.ground import _score_planes
+
+    rays = rays_for(Intrinsics(2, 2, 1.0, 1.0, 0.5, 0.5), 1)
+    depth = np.full((2, 2), 1000, dtype=np.uint16)
+    m = np.ascontiguousarray(np.eye(4)[:3], dtype=np.float32)
+    keys = np.empty((2, 2), dtype=np.int32)
+    rows = np.empty(2, dtype=np.int32)
+    grid_mod.depth_cells_serial(
+        depth, 1e-3, 0.1, 10.0, rays.ray_x, rays.ray_y, m, -9.0, 9.0, -5.0, -5.0, 10.0, 100, 100, keys, rows
+    )  # fmt: skip
+    count = np.zeros((1, 10000), dtype=np.int32)
+    cells = np.zeros((1, 10000, grid_mod.N_CELL_STATS), dtype=np.float32)
+    touched = np.zeros((1, 10000), dtype=np.int32)
+    n_touched = grid_mod.depth_cell_stats_serial(
+        depth, keys, rows, 1e-3, rays.ray_x, rays.ray_y, m, count[0], cells[0], touched[0], 0
+    )
+    grid_mod.all_depth_points(
+        depth, keys, 1e-3, 0.1, 10.0, rays.ray_x, rays.ray_y, m,
+        np.empty((4, 3), dtype=np.float32), np.empty(4, dtype=np.int32),
+    )  # fmt: skip
+    slot = np.full(10000, -1, dtype=np.int32)
+    cluster_kernel(cells[0], count[0], touched[0], n_touched, 100, 100, 1, 8, slot, 1, 1)
+    points = np.array([[1.0, 0.0, 0.5]])
+    count[0].fill(0)
+    grid_mod.cloud_cell_stats(
+        points, np.eye(4)[:3], 0.0, 10.0, -9.0, 9.0, -5.0, -5.0, 10.0, 100, 100,
+        count[0], cells[0], touched[0], np.empty(1, dtype=np.int32),
+    )  # fmt: skip
+    _score_planes(points, np.array([[0.0, 0.0, 1.0]]), np.zeros(1), 0.02, 0.1)
+    tracker = Tracker()
+    g = np.zeros((1, 10))
+    g[0, 9] = 1.0
+    for t in (0.0, 0.1):
+        tracker.update_geometry(g, t)
+    _WARM = True
+    return time.perf_counter() - started
+
+
 def _sensor_difference(a: SensorDescription, b: SensorDescription) -> str:
     names = [f.name for f in fields(a) if getattr(a, f.name) != getattr(b, f.name)]
     return ", ".join(names)
@@ -173,6 +224,8 @@ class Pipeline:
             self._n_threads = min(self._n_threads, self.params.threads)
         # Bands of rows handed to the threads one by one (several per thread, for balance).
         self._n_blocks = 1 if self._n_threads == 1 else 4 * self._n_threads
+        if not _WARM:
+            warm_up()
 
     def reset(self) -> None:
         """Forget the floor plane and the tracks (start of a new sequence)."""

@@ -159,3 +159,25 @@ def test_with_a_mount_and_no_floor_in_view_the_stated_mount_is_used() -> None:
     assert result.ground_status == "stated"
     (o,) = result.obstacles
     assert o.nearest[0] == pytest.approx(0.9, abs=0.01)
+
+
+def test_the_floor_of_a_point_cloud_is_estimated_too() -> None:
+    """ground = "auto" on a cloud (body frame) from a camera tilted 3 degrees off its stated mount."""
+    from interfaces.frames import CloudFrame
+    from interfaces.sensor import OPTICAL2BODY
+
+    box = Box((2.0, 0.3), (0.3, 0.3), 0.4)
+    sensor = camera_sensor(ground="auto")
+    depth = render([box], sensor, true_mount=_true_mount(3.0, 0.0)).depth.astype(np.float64)
+    intr = sensor.intrinsics
+    assert intr is not None
+    u, v = np.meshgrid(np.arange(intr.width), np.arange(intr.height))
+    optical = np.stack([(u - intr.cx) / intr.fx * depth, (v - intr.cy) / intr.fy * depth, depth], -1)
+    body = optical[depth > 0] @ OPTICAL2BODY.T
+    cloud_sensor = replace(sensor, kind="cloud")
+    result = Pipeline(cloud_sensor, ONE_FRAME).process(CloudFrame(0.0, body, cloud_sensor))
+    assert result.ground_status == "estimated"
+    assert min(np.linalg.norm(np.array(o.nearest) - box.nearest()) for o in result.obstacles) < 0.05
+    assert all(box.footprint_distance(o.nearest) < 0.05 for o in result.obstacles)
+    known = Pipeline(replace(cloud_sensor, ground="known"), ONE_FRAME)
+    assert len(known.process(CloudFrame(0.0, body, replace(cloud_sensor, ground="known"))).obstacles) > 1
