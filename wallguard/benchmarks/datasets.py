@@ -2,10 +2,11 @@
 
 Renders a scene (default ``office``) with a sensor preset (default ``kinect``,
 640x480) along the scene's straight path and times, per frame: the exact ray cast
-(depth + labels), the same with incidence cosines, the noise model, the ground truth,
-and a 2-D scan. Then writes the noisy frames as a TUM sequence in a temporary folder and
-times reading it back frame by frame (``datasets.tum.TumSequence``), next to the PNG
-decode alone, so the share of decoding shows. Medians (p50) and p95, milliseconds.
+(depth + labels), Open3D's bare ``cast_rays`` of the same rays, the cast with incidence
+cosines, the noise model, the ground truth, and a 2-D scan. Then writes the noisy frames
+as a TUM sequence in a temporary folder and times reading it back frame by frame
+(``datasets.tum.TumSequence``), each frame paired with the PNG decode alone, so the share
+of decoding shows (median of the per-frame ratios). Medians (p50) and p95, milliseconds.
 A benchmark, never a timed test: the machine is shared, so expect some spread.
 """
 
@@ -104,25 +105,21 @@ def run(args: argparse.Namespace) -> int:
         write_sequence(sequence, scene, preset, states, seed=0)
         files = sorted((sequence / "depth").glob("*.png"))
         blobs = [f.read_bytes() for f in files]
-        for blob in blobs:
-            t0 = time.perf_counter()
-            cv2.imdecode(np.frombuffer(blob, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
-            decode.append(time.perf_counter() - t0)
         with TumSequence(sequence) as frames:
             iterator = iter(frames)
-            while True:
+            for blob in blobs:  # paired samples: decode alone, then the reader's next frame
                 t0 = time.perf_counter()
-                frame = next(iterator, None)
-                if frame is None:
-                    break
-                read.append(time.perf_counter() - t0)
+                cv2.imdecode(np.frombuffer(blob, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+                t1 = time.perf_counter()
+                next(iterator)
+                t2 = time.perf_counter()
+                decode.append(t1 - t0)
+                read.append(t2 - t1)
         png_bytes = float(np.mean([len(b) for b in blobs]))
     figures: dict[str, Any] = {name: _stats(values) for name, values in timings.items()}
     figures["tum_read"] = _stats(read)
     figures["png_decode"] = _stats(decode)
-    figures["decode_share_of_read"] = (
-        figures["png_decode"]["p50_ms"] / figures["tum_read"]["p50_ms"]
-    )
+    figures["decode_share_of_read"] = float(np.median(np.asarray(decode) / np.asarray(read)))
     figures["render_over_cast_rays"] = figures["render"]["p50_ms"] / figures["cast_rays"]["p50_ms"]
     intr = sensor.intrinsics
     figures["setup"] = {
