@@ -6,7 +6,7 @@ Renders a scene (default ``office``) with a sensor preset (default ``kinect``,
 cosines, the noise model, the ground truth, and a 2-D scan. Then writes the noisy frames
 as a TUM sequence in a temporary folder and times reading it back frame by frame
 (``datasets.tum.TumSequence``), each frame paired with the PNG decode alone, so the share
-of decoding shows (median of the per-frame ratios). Medians (p50) and p95, milliseconds.
+of decoding shows (median of the per-frame ratios). Medians (p50), p95 and minima, ms.
 A benchmark, never a timed test: the machine is shared, so expect some spread.
 """
 
@@ -40,7 +40,12 @@ def register(targets: Any) -> None:
 
 def _stats(samples: list[float]) -> dict[str, float]:
     a = np.asarray(samples) * 1e3
-    return {"p50_ms": float(np.median(a)), "p95_ms": float(np.percentile(a, 95)), "n": len(a)}
+    return {
+        "p50_ms": float(np.median(a)),
+        "p95_ms": float(np.percentile(a, 95)),
+        "min_ms": float(a.min()),
+        "n": len(a),
+    }
 
 
 def run(args: argparse.Namespace) -> int:
@@ -148,9 +153,10 @@ def run(args: argparse.Namespace) -> int:
         f"{args.frames} frames, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f} "
         "(shared machine: expect spread)"
     )
-    print(f"{'step':44s} {'p50 ms':>8s} {'p95 ms':>8s}")
+    print(f"{'step':44s} {'p50 ms':>8s} {'p95 ms':>8s} {'min ms':>8s}")
     for label, key in rows:
-        print(f"{label:44s} {figures[key]['p50_ms']:8.2f} {figures[key]['p95_ms']:8.2f}")
+        f = figures[key]
+        print(f"{label:44s} {f['p50_ms']:8.2f} {f['p95_ms']:8.2f} {f['min_ms']:8.2f}")
     print(
         f"render / bare cast_rays = {figures['render_over_cast_rays']:.2f}; "
         f"PNG decode is {100 * figures['decode_share_of_read']:.0f} % of a TUM frame read "
