@@ -261,11 +261,14 @@ class Create2Robot:
             raise RobotLinkError(str(exc)) from exc  # stale stream: wait for it
         except DriverError as exc:
             raise RobotLinkError(str(exc)) from exc  # not in Safe mode (yet, after a reconnect)
+        except (TypeError, AttributeError) as exc:
+            # pyserial's file descriptor vanished under a concurrent close (port loss)
+            raise RobotLinkError(f"serial port closed during a write: {exc}") from exc
 
     def stop(self) -> None:
         from robot.errors import RobotError
 
-        with contextlib.suppress(RobotError, OSError):
+        with contextlib.suppress(RobotError, OSError, TypeError, AttributeError):
             self.driver.stop()
 
     def link_ok(self) -> bool:
