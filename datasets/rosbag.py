@@ -563,9 +563,10 @@ class RosbagSource(FrameSource):
         return int(sum(self._counts.values()))
 
     def close(self) -> None:
-        if not self._closed:
+        was_open = not self._closed
+        super().close()  # running iterations first: they read from the bag
+        if was_open:
             self._reader.close()
-        super().close()
 
     def _frames(self) -> Iterator[Frame]:
         counters = dict.fromkeys(self.topics, 0)

@@ -11,6 +11,7 @@ sums them up. Reading never writes to the input.
 from __future__ import annotations
 
 import logging
+import weakref
 from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -51,6 +52,7 @@ class FrameSource(ABC):
         self.skip_bad = skip_bad
         self.skipped: list[Skip] = []
         self._closed = False
+        self._live: weakref.WeakSet[Iterator[Frame]] = weakref.WeakSet()
 
     # -- the interface --------------------------------------------------------------
 
@@ -77,10 +79,19 @@ class FrameSource(ABC):
         if self._closed:
             message = f"{self.path}: the source is closed"
             raise RecordingError(message)
-        return self._frames()
+        frames = self._frames()
+        self._live.add(frames)
+        return frames
 
     def close(self) -> None:
-        """Release files and devices (idempotent)."""
+        """Release files and devices (idempotent); iterations still running are closed
+        first, so their clean-up (stopping a playback, closing a bag) runs now rather
+        than whenever the garbage collector gets to them."""
+        for frames in list(self._live):
+            close = getattr(frames, "close", None)
+            if close is not None:
+                close()
+        self._live.clear()
         self._closed = True
 
     def __enter__(self) -> FrameSource:

@@ -93,3 +93,19 @@ def test_unknown_inputs_are_named(tmp_path):
             Intrinsics(8, 6, 5, 5, 3.5, 2.5),
         )
         open_source(tmp_path / "c.db3", topics=["/x"])
+
+
+def test_closing_a_source_stops_an_unfinished_iteration(tmp_path):
+    # regression: a RealSense playback left half-read was only stopped by the garbage collector
+    record_depth(
+        tmp_path / "c.db3",
+        [(i / 30, np.zeros((6, 8), np.uint16)) for i in range(5)],
+        Intrinsics(8, 6, 5, 5, 3.5, 2.5),
+    )
+    source = open_source(tmp_path / "c.db3")
+    frames = iter(source)
+    next(frames)
+    source.close()
+    assert list(frames) == []  # the generator has run its clean-up and is finished
+    with pytest.raises(RecordingError, match="closed"):
+        iter(source)
