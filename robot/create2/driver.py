@@ -33,7 +33,13 @@ from dataclasses import dataclass, field
 
 import serial
 
-from robot.create2.odometry import Odometry, OdometryEstimate, OdometryParams
+from robot.create2.odometry import (
+    CommandedDirection,
+    Odometry,
+    OdometryEstimate,
+    OdometryParams,
+    to_s16,
+)
 from robot.create2.protocol import (
     DEFAULT_BAUD,
     MAX_RADIUS_MM,
@@ -149,13 +155,19 @@ class DriverConfig:
 
 @dataclass(slots=True)
 class DriverStats:
-    """Counters of a driver's life (read them; the driver updates them)."""
+    """Counters of a driver's life (read them; the driver updates them).
+
+    ``rundown_corrections`` counts encoder samples taken as backward travel while a
+    wheel ran down after a stop from reverse (see
+    :class:`~robot.create2.odometry.CommandedDirection`).
+    """
 
     frames: int = 0
     bad_checksum: int = 0
     bad_layout: int = 0
     skipped_bytes: int = 0
     undecodable: int = 0
+    rundown_corrections: int = 0
     watchdog_stops: int = 0
     safety_stops: int = 0
     stale_events: int = 0
@@ -187,6 +199,7 @@ class Create2Driver:
         self._state_lock = threading.Condition()
         self._framer = StreamFramer(self.config.stream_packets)
         self._odometry = Odometry(self.config.odometry)
+        self._direction = CommandedDirection()
         self._latest: SensorState | None = None
         self._frame_count = 0
         self._text = bytearray()
@@ -627,7 +640,11 @@ class Create2Driver:
             self._latest = state
             self._frame_count += 1
             self._last_frame_at = now
-            self._odometry.update(state.left_counts, state.right_counts, now)
+            left, right = self._direction.update(
+                state.left_counts, state.right_counts, self._command[0], self._command[1]
+            )
+            self._odometry.update(to_s16(left), to_s16(right), now)
+            self.stats.rundown_corrections = self._direction.corrected
             if first:
                 self._connected = True
                 self._handshake_tries = 0

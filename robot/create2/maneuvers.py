@@ -95,26 +95,32 @@ def _next(robot: _Drivable) -> OdometryEstimate:
 _CREEP = 0.001
 
 
-def _settle(
-    robot: _Drivable, sign_left: float, sign_right: float, wheel_base: float
-) -> OdometryEstimate:
+def _settle(robot: _Drivable, sign_left: float, sign_right: float) -> OdometryEstimate:
     """Stop with each wheel's commanded sign held until it has (nearly) stopped.
 
     A zero command makes the square-wave encoders count *up* while a wheel that was
     turning backwards runs down ([SPEC] p. 30); a creep command of the same sign keeps
     those counts right. Then a true zero.
     """
-    robot.drive_direct(math.copysign(_CREEP, sign_left), math.copysign(_CREEP, sign_right))
-    deadline = time.monotonic() + 0.5
+    creep = (math.copysign(_CREEP, sign_left), math.copysign(_CREEP, sign_right))
+    robot.drive_direct(*creep)
+    deadline = time.monotonic() + _SETTLE_TIMEOUT
     odo = robot.odometry
-    while time.monotonic() < deadline:
+    still = 0
+    while still < _STILL_FRAMES and time.monotonic() < deadline:
+        previous = (odo.left_distance, odo.right_distance)
         odo = _next(robot)
-        half = 0.5 * abs(odo.omega) * wheel_base
-        if abs(odo.v) + half < 0.003:
-            break
-        robot.drive_direct(math.copysign(_CREEP, sign_left), math.copysign(_CREEP, sign_right))
+        # at rest once the counts stop changing (the creep moves < 1 count a frame)
+        moved = (odo.left_distance, odo.right_distance) != previous
+        still = 0 if moved else still + 1
+        robot.drive_direct(*creep)  # feeds the watchdog
     robot.stop()
     return _next(robot)
+
+
+#: Frames without an encoder count that mean "at rest", and the longest wait for them.
+_STILL_FRAMES = 3
+_SETTLE_TIMEOUT = 3.0
 
 
 def turn_to(
@@ -124,15 +130,40 @@ def turn_to(
     progress: Progress | None = None,
     timeout: float = 20.0,
 ) -> OdometryEstimate:
-    """Turn in place to ``heading`` (radians, odometry frame); the estimate at rest."""
+    """Turn in place to ``heading`` (radians, odometry frame); the estimate at rest.
+
+    A pass never reverses the wheels while they turn: if a late frame lets the robot
+    overshoot, it comes to rest first. At rest the error is checked again and, beyond
+    twice the tolerance, corrected by another pass (at most four in all).
+    """
     p = params if params is not None else ManeuverParams()
     deadline = time.monotonic() + timeout
+    odo = robot.odometry
+    for _ in range(4):
+        odo = _turn_pass(robot, heading, p, progress, deadline, timeout)
+        if abs(wrap_angle(heading - odo.theta)) <= 2.0 * p.heading_tolerance:
+            break
+    return odo
+
+
+def _turn_pass(
+    robot: _Drivable,
+    heading: float,
+    p: ManeuverParams,
+    progress: Progress | None,
+    deadline: float,
+    timeout: float,
+) -> OdometryEstimate:
     odo = robot.odometry
     last_w = 0.0
     while True:
         # the error left once the command in flight has acted (latency compensation)
         error = wrap_angle(heading - odo.theta) - 2.0 * last_w / p.wheel_base * p.latency
         if abs(error) <= p.heading_tolerance:
+            break
+        if last_w != 0.0 and (error > 0) != (last_w > 0):
+            # overshot (a late frame): never reverse a wheel that still turns, or the
+            # encoders count the run-down in the new direction; settle, then correct
             break
         if time.monotonic() > deadline:
             robot.stop()
@@ -151,7 +182,7 @@ def turn_to(
             progress("turn", odo)
     if last_w == 0.0:
         return odo  # never moved
-    return _settle(robot, -last_w, last_w, p.wheel_base)
+    return _settle(robot, -last_w, last_w)
 
 
 def drive_to(
@@ -191,11 +222,13 @@ def drive_to(
         target = math.atan2(dy, dx) if along > 0.05 else math.atan2(uy, ux)
         omega = p.heading_gain * wrap_angle(target - odo.theta)
         half = 0.5 * omega * p.wheel_base
-        robot.drive_direct(v - half, v + half)
+        # forward only: a wheel commanded backwards while it rolls forward would be
+        # counted backwards ([SPEC] p. 30)
+        robot.drive_direct(max(0.0, v - half), max(0.0, v + half))
         odo = _next(robot)
         if progress is not None:
             progress("drive", odo)
-    return _settle(robot, 1.0, 1.0, p.wheel_base)
+    return _settle(robot, 1.0, 1.0)
 
 
 def drive_square(

@@ -39,6 +39,66 @@ def unwrap_counts(previous: int, current: int) -> int:
     return ((current - previous + 32768) & 0xFFFF) - 32768
 
 
+def to_s16(value: int) -> int:
+    """An unbounded count as a signed 16-bit counter value (what packets 43/44 carry)."""
+    return ((value + 32768) & 0xFFFF) - 32768
+
+
+class CommandedDirection:
+    """Signed wheel travel from the Create 2's square-wave (not quadrature) encoders.
+
+    The firmware decides the counting direction from the *commanded* velocity and counts
+    *up* while the command is zero ([SPEC] p. 30), so a wheel that runs down after a
+    stop from reverse seems to move forward. Knowing the commands it sent, the driver
+    can undo that: while a wheel's command is zero and its last non-zero command was
+    backwards, count increases are taken as backward travel, until the wheel has been
+    still for ``still_frames`` samples. (A command flipped from forward to backward while
+    the wheel still rolls forward is counted down by the firmware; that cannot be told
+    apart without a velocity sensor, and is left as it is.)
+
+    Args:
+        still_frames: samples without a count that end a run-down.
+    """
+
+    def __init__(self, still_frames: int = 3) -> None:
+        self._still_frames = still_frames
+        self._raw: tuple[int, int] | None = None
+        self._total = [0, 0]
+        self._sign = [1, 1]
+        self._still = [0, 0]
+        self.corrected = 0
+
+    def update(
+        self, raw_left: int, raw_right: int, cmd_left: float, cmd_right: float
+    ) -> tuple[int, int]:
+        """Corrected cumulative (left, right) counts, unbounded, for one sample.
+
+        Args:
+            raw_left, raw_right: packets 43 and 44 (signed 16-bit).
+            cmd_left, cmd_right: the wheel commands in force when the sample was taken
+                (any unit; only the sign and zero matter).
+        """
+        if self._raw is None:
+            self._raw = (raw_left, raw_right)
+            return (self._total[0], self._total[1])
+        for k, (raw, cmd) in enumerate(((raw_left, cmd_left), (raw_right, cmd_right))):
+            delta = unwrap_counts(self._raw[k], raw)
+            if cmd != 0:
+                self._sign[k] = 1 if cmd > 0 else -1
+            elif self._sign[k] < 0 and delta > 0:
+                delta = -delta  # running down backwards; the firmware counted up
+                self.corrected += 1
+            if delta == 0:
+                self._still[k] += 1
+                if cmd == 0 and self._still[k] >= self._still_frames:
+                    self._sign[k] = 1
+            else:
+                self._still[k] = 0
+            self._total[k] += delta
+        self._raw = (raw_left, raw_right)
+        return (self._total[0], self._total[1])
+
+
 @dataclass(frozen=True, slots=True)
 class OdometryParams:
     """Wheel geometry for odometry (defaults: the spec's Create 2 constants).
@@ -164,8 +224,10 @@ __all__ = [
     "METRES_PER_COUNT",
     "WHEEL_BASE",
     "WHEEL_DIAMETER",
+    "CommandedDirection",
     "Odometry",
     "OdometryEstimate",
     "OdometryParams",
+    "to_s16",
     "unwrap_counts",
 ]

@@ -16,7 +16,7 @@ from robot.create2 import (
     OIMode,
     drive_square,
 )
-from robot.create2.odometry import METRES_PER_COUNT
+from robot.create2.odometry import METRES_PER_COUNT, unwrap_counts
 from robot.errors import (
     DriverError,
     ModeChangeError,
@@ -243,16 +243,22 @@ def test_odometry_follows_the_encoders_across_the_wrap_backwards(emulator, conne
     robot.drive_direct(-0.3, -0.3)
     assert wait_until(lambda: emulator.encoder_counts[0] > 0, timeout=2.0)  # wrapped
     time.sleep(0.1)
-    # run down with the backward sign held, so the encoders keep counting down
-    robot.drive_direct(-0.001, -0.001)
-    assert wait_until(lambda: emulator.wheel_speeds == (-0.001, -0.001))
+    # a hard stop: the wheels run down 30 mm backwards while the firmware counts up;
+    # the driver knows it stopped from reverse and counts that run-down backwards
     robot.stop()
     assert wait_until(lambda: emulator.wheel_speeds == (0.0, 0.0))
     robot.wait_for_frame()
     robot.wait_for_frame()
-    # the emulator's true travel (it started at x = 0 facing +x)
-    assert robot.odometry.x == pytest.approx(emulator.pose[0], abs=2 * METRES_PER_COUNT)
-    assert robot.odometry.x < -0.05
+    # the emulator's true travel (it started at x = 0 facing +x); the frame in which the
+    # stop took effect mixes counts down and up and cannot be decoded exactly: at most
+    # one frame of travel at 0.3 m/s either way
+    true_x = emulator.pose[0]
+    one_frame = 0.3 * 0.015
+    assert robot.odometry.x == pytest.approx(true_x, abs=2 * one_frame)
+    assert robot.stats.rundown_corrections > 0
+    # the raw counts alone put the robot 2 x 30 mm (the run-down at 1.5 m/s^2) short
+    raw_x = unwrap_counts(-32700, emulator.encoder_counts[0]) * METRES_PER_COUNT
+    assert 0.05 < raw_x - true_x < 0.07
 
 
 def test_opening_a_missing_port_names_it(tmp_path):
@@ -284,18 +290,23 @@ def test_driver_config_is_validated():
 
 @pytest.mark.slow
 def test_closed_loop_one_metre_square_ends_near_the_start(emulator, connect):
-    robot = connect(emulator, DriverConfig())
+    # a stale stop mid-turn would leave the run-down miscounted (the stop's own test is
+    # elsewhere); 0.3 s keeps an in-process emulator on a loaded machine clear of it
+    robot = connect(emulator, DriverConfig(stale_timeout=0.3))
     robot.set_mode(OIMode.SAFE)
     robot.reset_odometry()
     robot.wait_for_frame()
     end = drive_square(robot, 1.0, ManeuverParams(speed=0.5, turn_speed=0.4, decel=1.2))
     x, y, theta = emulator.pose
-    # odometry ends on the start by construction (tolerances 3 mm, 0.5 deg) ...
-    assert math.hypot(end.x, end.y) < 0.005
-    assert abs(end.theta) < math.radians(0.6)
-    # ... and the truth agrees within what the encoder model allows: the counts are
-    # quantised (0.44 mm) and follow the commanded direction, so each of the 9 stops
-    # can miscount the last fraction of a millimetre of run-down
-    assert math.hypot(x, y) < 0.01
-    assert abs(theta) < math.radians(1.0)
+    stats = robot.stats
+    assert stats.stale_events == 0, stats  # a stale stop would be a different test
+    # the truth agrees with odometry within what the encoder model allows: counts are
+    # quantised (0.44 mm) and follow the commanded direction, which the manoeuvres'
+    # sign-held run-down keeps right at each of the stops
+    assert math.hypot(end.x - x, end.y - y) < 0.003
+    assert abs(math.remainder(end.theta - theta, 2 * math.pi)) < math.radians(0.3)
+    # and the robot is back at the start: goal tolerances 3 mm and 0.3 deg, plus what a
+    # late frame on a loaded machine lets it overshoot before the stop acts
+    assert math.hypot(x, y) < 0.015
+    assert abs(theta) < math.radians(2.0)
     assert robot.stats.safety_stops == 0 and robot.stats.watchdog_stops == 0

@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 
 from robot.create2.odometry import (
     METRES_PER_COUNT,
+    CommandedDirection,
     Odometry,
     OdometryParams,
     unwrap_counts,
@@ -147,3 +148,21 @@ def test_a_calibrated_wheel_base_changes_the_heading():
     for odo in (wide, narrow):
         _feed_drive(odo, 0, 0, 100, -3, 3, 0.0)
     assert wide.estimate.theta == pytest.approx(narrow.estimate.theta * 360 / 420, rel=1e-9)
+
+
+def test_a_run_down_after_a_stop_from_reverse_is_counted_backwards():
+    # [SPEC] p. 30: with a zero command the firmware counts *up* whatever the wheel does
+    direction = CommandedDirection(still_frames=3)
+    raw = [-32760, 100]
+    direction.update(*raw, -300, 300)
+    for _ in range(10):  # turning in place: left backwards, right forwards
+        raw = [_s16(raw[0] - 17), raw[1] + 17]
+        left, right = direction.update(*raw, -300, 300)
+    assert (left, right) == (-170, 170)
+    for step in (9, 5, 2, 1, 0, 0, 0):  # stop: both wheels run down, both count up
+        raw = [_s16(raw[0] + step), raw[1] + step]
+        left, right = direction.update(*raw, 0, 0)
+    assert (left, right) == (-170 - 17, 170 + 17)
+    assert direction.corrected == 4
+    raw = [_s16(raw[0] + 3), raw[1]]  # pushed by hand once still: counts up, taken as forward
+    assert direction.update(*raw, 0, 0)[0] == -170 - 17 + 3

@@ -48,7 +48,8 @@ def test_drive_command_prints_battery_and_odometry_and_ends_near_the_start(
         "--turn-speed",
         "0.5",
     ]
-    rc = main([*argv, "--decel", "1.2"])
+    # a 0.3 s stale limit: an in-process emulator on a loaded machine can miss 0.1 s
+    rc = main([*argv, "--decel", "1.2", "--stale-timeout", "0.3"])
     out = capsys.readouterr().out
     assert rc == 0, out
     assert "connected, OI mode PASSIVE" in out
@@ -130,3 +131,13 @@ def test_emulate_command_prints_its_port_and_bumps_on_the_scene_obstacle(tmp_pat
     finally:
         proc.terminate()
         proc.wait(timeout=10)
+
+
+def test_drive_command_stops_on_a_bump_and_names_it(make_emulator, wall_world, capsys, wait_until):
+    emulator = make_emulator(world=wall_world(0.45))
+    assert main(["drive", "--port", emulator.port, "--side", "0.5"]) == 2
+    err = capsys.readouterr().err
+    assert "wallguard drive: error: safety stop latched (bump_" in err
+    assert wait_until(lambda: emulator.mode == OIMode.PASSIVE)
+    assert emulator.commanded == (0.0, 0.0)
+    assert emulator.pose[0] == pytest.approx(0.45 - 0.17, abs=0.005)

@@ -16,6 +16,7 @@ shared and its figures are noisy.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import platform
@@ -120,6 +121,7 @@ def _wait(predicate: Any, timeout: float) -> bool:
 
 def _reaction_figures(trials: int, link_dir: Path) -> dict[str, Any]:
     from robot.create2 import Create2Driver, Create2Emulator, DriverConfig, EmulatorConfig, OIMode
+    from robot.errors import RobotError
 
     def wall(x: float, y: float, t: float) -> tuple[np.ndarray, np.ndarray]:
         return np.array([0.6 - x - 0.17]), np.array([[0.6, y]])
@@ -154,8 +156,11 @@ def _reaction_figures(trials: int, link_dir: Path) -> dict[str, Any]:
         # bump: drive into the wall, time from contact to the zero command at the robot
         driver.set_mode(OIMode.FULL)
         emulator.set_pose(0.6 - 0.17 - 0.03, 0.0, 0.0)
-        driver.drive_direct(0.2, 0.2)
-        _wait(lambda: any(emulator.bumps), 3.0)
+        deadline = time.monotonic() + 3.0
+        while not any(emulator.bumps) and time.monotonic() < deadline:
+            with contextlib.suppress(RobotError):  # refused once the bump has latched
+                driver.drive_direct(0.2, 0.2)  # feeds the watchdog
+            time.sleep(0.02)
         _wait(lambda: driver.safety_stop is not None and emulator.commanded == (0.0, 0.0), 2.0)
         t_bump = emulator.bump_onset
         t_zero = _zero_after(emulator, t_bump) if t_bump is not None else None

@@ -51,6 +51,15 @@ def register(sub: Any) -> None:
         "--print-every", type=float, default=0.25, help="seconds between odometry lines"
     )
     parser.add_argument(
+        "--watchdog", type=float, default=0.5, help="command watchdog, s (default 0.5)"
+    )
+    parser.add_argument(
+        "--stale-timeout",
+        type=float,
+        default=0.1,
+        help="stop when no sensor frame came for this long, s (default 0.1; the robot sends one every 15 ms)",
+    )
+    parser.add_argument(
         "--mode-offset",
         type=int,
         choices=(0, 1),
@@ -79,7 +88,12 @@ def run(args: argparse.Namespace) -> int:
         message = f"--side must be in (0, 5] metres, got {args.side!r}"
         raise ParameterError(message)
     params = ManeuverParams(speed=args.speed, turn_speed=args.turn_speed, decel=args.decel)
-    config = DriverConfig(baudrate=args.baud, mode_offset=args.mode_offset)
+    config = DriverConfig(
+        baudrate=args.baud,
+        mode_offset=args.mode_offset,
+        watchdog_timeout=args.watchdog,
+        stale_timeout=args.stale_timeout,
+    )
     with Create2Driver(args.port, config) as robot:
         state = robot.wait_for_frame(timeout=1.0)
         print(f"port {args.port}: connected, OI mode {state.oi_mode.name}")
