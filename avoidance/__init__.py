@@ -8,6 +8,7 @@ from avoidance.correction import (
     CorrectionState,
     ImpedanceController,
     correct_velocity,
+    stable_substep,
 )
 from avoidance.errors import AvoidanceError, ParameterError
 from avoidance.impedance import Forces, layer_index, layer_terms, virtual_forces
@@ -42,5 +43,6 @@ __all__ = [
     "preset",
     "preset_names",
     "resolve_params",
+    "stable_substep",
     "virtual_forces",
 ]

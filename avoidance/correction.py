@@ -215,6 +215,30 @@ def _expand(params: ImpedanceParams, forces: Forces, idx: npt.NDArray[np.intp], 
     )
 
 
+def stable_substep(params: ImpedanceParams, floor: float = 2e-4, ceiling: float = 0.01) -> float:
+    """The longest step, seconds, that integrates every wall accurately.
+
+    Springs are taken at the start of a step, so in each band the step must keep
+    h K / (B + B_e) <= 1/2 (the explicit spring stays monotone, with margin; the
+    avoidance reference's discrete-time rule) and, where the band has inertia,
+    h sqrt(K / M) <= 0.1 (a tenth of a radian of the wall's ringing per step).
+    """
+    b_e = min(params.robot.damping)
+    bands = []
+    for i in range(len(params.layers)):
+        acting = (
+            params.layers[: i + 1] if params.layering == "cumulative" else params.layers[i : i + 1]
+        )
+        k = sum(max(layer.stiffness) for layer in acting)
+        b = sum(min(layer.damping) for layer in acting)
+        m = sum(min(layer.mass) for layer in acting)
+        if k > 0:
+            bands.append(0.5 * (b + b_e) / k)
+            if m > 0:
+                bands.append(0.1 / math.sqrt(k / m))
+    return float(min(ceiling, max(floor, min(bands, default=ceiling))))
+
+
 class ImpedanceController:
     """The model with its state: call :meth:`step` once per control tick.
 
@@ -228,11 +252,11 @@ class ImpedanceController:
         params: ImpedanceParams,
         initial_velocity: npt.ArrayLike = (0.0, 0.0),
         speed_limit: float = math.inf,
-        substep: float = 0.002,
+        substep: float | None = None,
     ) -> None:
         self.params = params
         self.speed_limit = speed_limit
-        self.substep = substep
+        self.substep = stable_substep(params) if substep is None else substep
         self.state = CorrectionState.moving_at(initial_velocity)
 
     def reset(self, velocity: npt.ArrayLike = (0.0, 0.0)) -> None:
@@ -249,9 +273,9 @@ class ImpedanceController:
         obstacle_velocities: npt.ArrayLike | None = None,
         external_force: npt.ArrayLike = (0.0, 0.0),
     ) -> CorrectionResult:
-        """Advance by ``dt`` seconds, in sub-steps of at most ``substep`` seconds with the
-        robot and obstacles moving at their velocities in between (a tick of a 30 Hz
-        camera is far longer than the stiff wall allows)."""
+        """Advance by ``dt`` seconds, in sub-steps of at most ``substep`` seconds (default
+        :func:`stable_substep`) with the robot and obstacles moving at their velocities in
+        between (a tick of a 15 Hz camera is longer than the stiff wall allows)."""
         x_e = np.asarray(robot_position, dtype=np.float64).reshape(2).copy()
         x_o = np.asarray(obstacle_positions, dtype=np.float64).reshape(-1, 2).copy()
         v_o = (

@@ -86,18 +86,24 @@ def exact_obstacles(scene: Scene) -> ObstacleSource:
 
 
 class _PointMass:
-    """The paper's robot: a mass point moving at the commanded velocity."""
+    """The paper's robot: a mass point moving at the commanded velocity.
+
+    A mass point has no heading of its own; ``theta`` (where a mounted camera looks) is the
+    direction of the nominal velocity, the operator's intent. Following the corrected velocity
+    instead would swing the camera round whenever the walls push the robot back or aside,
+    and a camera that looks away loses the obstacle that pushed.
+    """
 
     def __init__(self, scene: Scene) -> None:
         self.position = np.array([scene.robot.x, scene.robot.y], dtype=np.float64)
         self.theta = scene.robot.theta
         self.velocity = np.zeros(2)
 
-    def step(self, command: FloatArray, dt: float) -> None:
+    def step(self, command: FloatArray, dt: float, nominal: FloatArray) -> None:
         self.velocity = command.copy()
         self.position = self.position + dt * command
-        if float(np.hypot(*command)) > 1e-3:
-            self.theta = math.atan2(command[1], command[0])
+        if float(np.hypot(*nominal)) > 1e-6:
+            self.theta = math.atan2(nominal[1], nominal[0])
 
 
 #: The Create 2's wheel speed limit, m/s (Open Interface: +-500 mm/s).
@@ -125,7 +131,7 @@ class _DiffDrive:
         self.theta = r.theta
         self.velocity = np.zeros(2)
 
-    def step(self, command: FloatArray, dt: float) -> None:
+    def step(self, command: FloatArray, dt: float, nominal: FloatArray) -> None:
         pose = (float(self.position[0]), float(self.position[1]), self.theta)
         left, right = self.tracker.wheel_speeds(pose, (float(command[0]), float(command[1])), dt)
         before = self.position.copy()
@@ -223,7 +229,7 @@ def simulate(
             )
             force = result.force
             layer_force = result.forces.per_layer
-            body.step(result.velocity, h)
+            body.step(result.velocity, h, v_nom)
             step_index += 1
             t = step_index * h
         record()
@@ -272,6 +278,7 @@ def summarise(
         "reached_goal": bool(reached),
         "collided": bool(min_clearance < 0.0),
         "min_clearance_m": min_clearance,
+        "final_clearance_m": float(clearance[-1]) if np.isfinite(clearance[-1]) else None,
         "time_s": float(t[-1]),
         "time_to_goal_s": time_to_goal,
         "stopped": bool(stopped),
@@ -281,6 +288,37 @@ def summarise(
         "max_accel_mps2": float(np.hypot(*accel.T).max()) if len(accel) else 0.0,
         "max_jerk_mps3": float(np.hypot(*jerk.T).max()) if len(jerk) else 0.0,
     }
+
+
+#: Figures set side by side when a perceived run is compared with the exact one.
+COMPARED = (
+    "reached_goal",
+    "collided",
+    "min_clearance_m",
+    "time_to_goal_s",
+    "stopped",
+    "stop_time_s",
+    "final_clearance_m",
+    "path_length_m",
+)
+
+
+def compare_runs(
+    perceived: SimulationResult, oracle: SimulationResult, **details: Any
+) -> SimulationResult:
+    """The perceived run, its summary extended with both runs' figures side by side."""
+    summary = dict(perceived.summary)
+    summary.update({"perception": details.pop("perception", "depth"), **details})
+    summary["comparison"] = {
+        key: {"perceived": perceived.summary.get(key), "oracle": oracle.summary.get(key)}
+        for key in COMPARED
+    }
+    return SimulationResult(
+        trajectory=perceived.trajectory,
+        summary=summary,
+        params=perceived.params,
+        layer_forces=perceived.layer_forces,
+    )
 
 
 def _atomic_write_text(path: Path, text: str) -> None:

@@ -229,3 +229,28 @@ def test_inertia_keeps_the_velocity_continuous_when_a_wall_is_crossed():
     )
     assert abs(after.velocity[0] - before.velocity[0]) < 0.01
     assert np.all(np.isfinite(after.force)) and abs(after.force[0]) < 5.0
+
+
+def test_a_camera_rate_controller_follows_the_finely_integrated_model():
+    """ImpedanceController at 15 Hz ticks (sub-stepped by stable_substep) stays within 5 mm
+    of the 1 ms integration on the paper's exp-2 head-on approach, stiff wall included."""
+    from avoidance import ImpedanceController, stable_substep
+
+    params = preset("paper-exp2")
+    assert 1e-3 < stable_substep(params) <= 0.01
+
+    def run(tick: float, substep: float | None) -> np.ndarray:
+        controller = ImpedanceController(params, initial_velocity=(0.2, 0.0), substep=substep)
+        x = np.zeros(2)
+        positions = []
+        for _ in range(round(12.0 / tick)):
+            result = controller.step(x, [(2.0, 0.0)], (0.2, 0.0), tick)
+            x = x + tick * result.velocity  # the point mass follows its last command
+            positions.append(x[0])
+        return np.array(positions)
+
+    coarse = run(0.066, None)
+    fine = run(0.001, 0.001)[65::66][: len(coarse)]
+    coarse = coarse[: len(fine)]
+    assert np.abs(fine - coarse).max() < 0.005
+    assert coarse[-1] < 2.0 - 0.39  # at rest outside the stiff wall's reach of the footprint

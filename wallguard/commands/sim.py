@@ -29,6 +29,24 @@ def register(sub: Any) -> None:
         help="the paper's point mass (default), or a differential drive tracked with eqs. 11-13",
     )
     parser.add_argument(
+        "--perception",
+        choices=("oracle", "depth"),
+        default="oracle",
+        help="oracle (default): the scene's exact obstacles; depth: render the camera at every "
+        "frame from the robot's pose and feed the perceived obstacles to the model (the summary "
+        "then sets both runs side by side)",
+    )
+    parser.add_argument(
+        "--sensor", default="realsense-d435", help="--perception depth: camera preset or file"
+    )
+    parser.add_argument(
+        "--resolution", default="320x240", help="--perception depth: WIDTHxHEIGHT rendered"
+    )
+    parser.add_argument(
+        "--rate", type=float, default=15.0, help="--perception depth: frames per second"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="--perception depth: noise seed")
+    parser.add_argument(
         "--plots", action="store_true", help="also write path.png and timeseries.png"
     )
     parser.set_defaults(handler=run)
@@ -61,14 +79,42 @@ def resolve_model(args: argparse.Namespace, scene_params: str):
     return params
 
 
+def _resolution(text: str) -> tuple[int, int]:
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError as exc:
+        message = f"--resolution must be WIDTHxHEIGHT (e.g. 320x240), got {text!r}"
+        raise SystemExit(f"wallguard sim: error: {message}") from exc
+    return width, height
+
+
 def run(args: argparse.Namespace) -> int:
     from datasets.scene import load_scene
     from wallguard.plots import plot_paths, plot_time_series
-    from wallguard.sim import simulate, write_outputs
+    from wallguard.sim import compare_runs, simulate, write_outputs
 
     scene = load_scene(args.scene)
     params = resolve_model(args, scene.params)
-    result = simulate(scene, params, robot=args.robot)
+    oracle = simulate(scene, params, robot=args.robot)
+    result = oracle
+    if args.perception == "depth":
+        from wallguard.perceived import depth_obstacle_source
+
+        width, height = _resolution(args.resolution)
+        source = depth_obstacle_source(
+            scene, args.sensor, width=width, height=height, seed=args.seed
+        )
+        depth = simulate(
+            scene, params, robot=args.robot, obstacles=source, control_period=1.0 / args.rate
+        )
+        result = compare_runs(
+            depth,
+            oracle,
+            perception="depth",
+            sensor=args.sensor,
+            resolution=(width, height),
+            rate=args.rate,
+        )
     paths = write_outputs(result, args.out)
     if args.plots:
         plot_paths(scene, params, result.trajectory, args.out / "path.png")
