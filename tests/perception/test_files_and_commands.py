@@ -38,6 +38,11 @@ def scene_files(tmp_path: Path) -> dict[str, Path]:
     z = depth.astype(np.float64)
     optical = np.stack([(u - intr.cx) / intr.fx * z, (v - intr.cy) / intr.fy * z, z], axis=-1)
     body = optical[z > 0] @ OPTICAL2BODY.T
+    files["optical_pcd"] = tmp_path / "optical.pcd"
+    o3d.io.write_point_cloud(
+        str(files["optical_pcd"]),
+        o3d.geometry.PointCloud(o3d.utility.Vector3dVector(optical[z > 0])),
+    )
     cloud_sensor = tmp_path / "cloud.toml"
     cloud_sensor.write_text(files["sensor"].read_text().replace('kind = "depth"', 'kind = "cloud"'))
     files["cloud_sensor"] = cloud_sensor
@@ -203,6 +208,27 @@ def test_perceive_writes_the_obstacles_of_a_frame_as_json(
         assert np.linalg.norm(np.array(o["nearest"]) - shape.nearest()) < 0.05
         assert o["height"] == pytest.approx(shape.height, abs=0.02)
     assert f"wrote {out}" in capsys.readouterr().out
+
+
+def test_perceive_reads_optical_frame_clouds_and_parameter_files(
+    scene_files: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = [
+        "perceive",
+        str(scene_files["optical_pcd"]),
+        "--sensor",
+        str(scene_files["cloud_sensor"]),
+    ]
+    assert main([*args, "--cloud-frame", "optical"]) == 0
+    assert len(json.loads(capsys.readouterr().out)["obstacles"]) == 2
+    params = tmp_path / "perception.toml"
+    params.write_text("min_height = 0.55\n")  # above the 0.5 m box, below the 0.8 m cylinder
+    assert main([*args, "--cloud-frame", "optical", "--params", str(params)]) == 0
+    (tall,) = json.loads(capsys.readouterr().out)["obstacles"]
+    assert tall["height"] == pytest.approx(0.8, abs=0.02)
+    # read as a body-frame cloud, the optical points are nowhere near a floor and obstacles
+    assert main(args) == 0
+    assert len(json.loads(capsys.readouterr().out)["obstacles"]) != 2
 
 
 def test_perceive_prints_the_json_without_an_output_file(

@@ -172,7 +172,9 @@ def test_the_floor_of_a_point_cloud_is_estimated_too() -> None:
     intr = sensor.intrinsics
     assert intr is not None
     u, v = np.meshgrid(np.arange(intr.width), np.arange(intr.height))
-    optical = np.stack([(u - intr.cx) / intr.fx * depth, (v - intr.cy) / intr.fy * depth, depth], -1)
+    optical = np.stack(
+        [(u - intr.cx) / intr.fx * depth, (v - intr.cy) / intr.fy * depth, depth], -1
+    )
     body = optical[depth > 0] @ OPTICAL2BODY.T
     cloud_sensor = replace(sensor, kind="cloud")
     result = Pipeline(cloud_sensor, ONE_FRAME).process(CloudFrame(0.0, body, cloud_sensor))
@@ -180,4 +182,7 @@ def test_the_floor_of_a_point_cloud_is_estimated_too() -> None:
     assert min(np.linalg.norm(np.array(o.nearest) - box.nearest()) for o in result.obstacles) < 0.05
     assert all(box.footprint_distance(o.nearest) < 0.05 for o in result.obstacles)
     known = Pipeline(replace(cloud_sensor, ground="known"), ONE_FRAME)
-    assert len(known.process(CloudFrame(0.0, body, replace(cloud_sensor, ground="known"))).obstacles) > 1
+    assert (
+        len(known.process(CloudFrame(0.0, body, replace(cloud_sensor, ground="known"))).obstacles)
+        > 1
+    )
