@@ -11,7 +11,9 @@ Stages (``PerceptionResult.timings`` keys, seconds, measured with ``time.perf_co
     with the precomputed rays, range limits, the transform to the (levelled) base frame,
     the height band (ground removal) and the cell key (:func:`perception.grid.depth_cells`).
 ``voxel``
-    per-cell point counts and the obstacle points gathered (:func:`perception.grid.compact_depth`).
+    a second compiled pass over the obstacle pixels only: per ground-plane cell (a voxel
+    column over the height band) the point count, sums, extremes and the point nearest
+    the robot centre (:func:`perception.grid.depth_cell_stats`).
 ``cluster``
     minimum-support filter, connected components, per-cluster geometry
     (:mod:`perception.clusters`).
