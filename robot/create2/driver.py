@@ -274,7 +274,7 @@ class Create2Driver:
             raise ParameterError(message)
         self._shutdown_thread()
         if self._serial is not None:
-            with contextlib.suppress(serial.SerialException, OSError):
+            with contextlib.suppress(serial.SerialException, OSError, NotConnectedError):
                 self._raw_write(
                     encode_drive_direct(right_mm_s=0, left_mm_s=0)
                     + encode_pause_resume_stream(False)
@@ -309,10 +309,12 @@ class Create2Driver:
         return port
 
     def _close_serial(self) -> None:
-        if self._serial is not None:
-            with contextlib.suppress(serial.SerialException, OSError):
-                self._serial.close()
-        self._serial = None
+        # under the write lock: a write from another thread never meets a half-closed port
+        with self._write_lock:
+            if self._serial is not None:
+                with contextlib.suppress(serial.SerialException, OSError):
+                    self._serial.close()
+            self._serial = None
 
     # ------------------------------------------------------------------ state
 
@@ -549,12 +551,17 @@ class Create2Driver:
     # ------------------------------------------------------------------ I/O
 
     def _raw_write(self, data: bytes) -> None:
-        port = self._serial
-        if port is None:
-            message = f"port {self.port!r} is not open"
-            raise NotConnectedError(message)
         with self._write_lock:
-            port.write(data)
+            port = self._serial
+            if port is None or not port.is_open:
+                message = f"port {self.port!r} is not open"
+                raise NotConnectedError(message)
+            try:
+                port.write(data)
+            except (TypeError, AttributeError) as exc:
+                # pyserial's descriptor vanished (closed by the OS on unplug)
+                message = f"port {self.port!r} closed during a write: {exc}"
+                raise serial.SerialException(message) from exc
 
     def _write(self, data: bytes) -> None:
         """Write from any thread; a failing port marks the connection lost."""

@@ -310,3 +310,38 @@ def test_closed_loop_one_metre_square_ends_near_the_start(emulator, connect):
     assert math.hypot(x, y) < 0.015
     assert abs(theta) < math.radians(2.0)
     assert robot.stats.safety_stops == 0 and robot.stats.watchdog_stops == 0
+
+
+def test_commands_racing_a_port_loss_raise_only_driver_errors(emulator, connect, wait_until):
+    # a write from the control thread while the reader closes the lost port used to
+    # surface pyserial's TypeError/AttributeError (its descriptor gone)
+    import threading
+
+    from robot.errors import RobotError
+
+    robot = connect(emulator, DriverConfig(watchdog_timeout=math.inf, reconnect_interval=0.05))
+    robot.set_mode(OIMode.SAFE)
+    others: list[BaseException] = []
+    done = threading.Event()
+
+    def hammer() -> None:
+        while not done.is_set():
+            try:
+                robot.drive_direct(0.05, 0.05)
+            except RobotError:
+                pass
+            except BaseException as exc:
+                others.append(exc)
+
+    thread = threading.Thread(target=hammer)
+    thread.start()
+    try:
+        for _ in range(3):
+            emulator.lose_port(0.1)
+            assert wait_until(lambda: not robot.connected, timeout=1.0)
+            assert wait_until(lambda: robot.connected, timeout=3.0)
+    finally:
+        done.set()
+        thread.join(timeout=2.0)
+    assert others == []
+    assert robot.stats.port_losses == 3
