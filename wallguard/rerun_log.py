@@ -99,7 +99,8 @@ class RerunSettings:
         velocity_scale: metres of arrow per m/s.
         max_points: the logged point cloud is subsampled to at most this many points.
         trajectory_step: metres the robot must move before a new trajectory vertex.
-        depth_every: log the depth image every n-th frame (1: all).
+        depth_every: log the depth image and the point cloud every n-th frame (1: all);
+            obstacles, walls, forces and time series are logged every frame.
     """
 
     force_scale: float = 0.1
@@ -107,6 +108,15 @@ class RerunSettings:
     max_points: int = 20000
     trajectory_step: float = 0.01
     depth_every: int = 1
+
+    def __post_init__(self) -> None:
+        if (
+            isinstance(self.depth_every, bool)
+            or not isinstance(self.depth_every, int)
+            or self.depth_every < 1
+        ):
+            message = f"RerunSettings.depth_every must be an integer >= 1, got {self.depth_every!r}"
+            raise ValueError(message)
 
 
 class RerunLogger:
@@ -285,7 +295,7 @@ class RerunLogger:
                 depth = frame.depth
                 meter = frame.sensor.depth_scale if np.issubdtype(depth.dtype, np.integer) else 1.0
                 rec.log("world/robot/camera/depth", rr.DepthImage(depth, meter=meter))
-        points = tick.perceived.points_base
+        points = tick.perceived.points_base if tick.index % s.depth_every == 0 else None
         if points is not None:
             pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
             pts = pts[np.all(np.isfinite(pts), axis=1)]

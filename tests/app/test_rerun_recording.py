@@ -186,3 +186,63 @@ def test_wallguard_live_records_depth_points_and_plots_and_writes_its_files(tmp_
     commands = out_files.read_csv(out / "commands.csv")
     assert len(commands["frame"]) == 46
     assert (out / "summary.json").exists()
+
+
+def test_process_logs_images_and_clouds_of_every_nth_frame_only_with_rerun_every(tmp_path):
+    from wallguard.cli import main
+
+    sequence = tmp_path / "seq"
+    assert (
+        main(
+            [
+                "render",
+                "paper_exp2",
+                "--out",
+                str(sequence),
+                "--stationary",
+                "--duration",
+                "1",
+                "--fps",
+                "10",
+                "--sensor",
+                "realsense-d435",
+            ]
+        )
+        == 0
+    )
+    rrd = tmp_path / "run.rrd"
+    assert (
+        main(
+            [
+                "process",
+                str(sequence),
+                "--out",
+                str(tmp_path / "out"),
+                "--rerun",
+                str(rrd),
+                "--rerun-every",
+                "3",
+            ]
+        )
+        == 0
+    )
+    tables = rerun_log.read_back(rrd)
+    depth_frames = [
+        f for f in tables["/world/robot/camera/depth"].column("frame").to_pylist() if f is not None
+    ]
+    point_frames = [
+        f for f in tables["/world/robot/points"].column("frame").to_pylist() if f is not None
+    ]
+    n_frames = len(
+        [
+            line
+            for line in (sequence / "depth.txt").read_text().splitlines()
+            if line and not line.startswith("#")
+        ]
+    )
+    assert depth_frames == point_frames == list(range(0, n_frames, 3))
+    # the force plot still has every frame
+    assert len(_column(tables, "/plots/force/x", "frame")) == n_frames
+    with pytest.raises(SystemExit) as refused:
+        main(["process", str(sequence), "--out", str(tmp_path / "o2"), "--rerun-every", "0"])
+    assert refused.value.code == 2

@@ -29,6 +29,17 @@ CHECKPOINT_FRAMES = 100
 CHECKPOINT_SECONDS = 5.0
 
 
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        message = f"expected a whole number >= 1, got {text!r}"
+        raise argparse.ArgumentTypeError(message)
+    return value
+
+
 def register(sub: Any) -> None:
     from wallguard.commands.sim import add_model_arguments
     from wallguard.operator import SPEC_HELP
@@ -83,6 +94,14 @@ def register(sub: Any) -> None:
     )
     parser.add_argument(
         "--rerun", type=Path, metavar="FILE.rrd", help="also record the run for the rerun viewer"
+    )
+    parser.add_argument(
+        "--rerun-every",
+        type=_positive_int,
+        default=1,
+        metavar="N",
+        help="log the depth image and point cloud of every N-th frame only (default 1: all; "
+        "a 640x480 frame costs about 0.8 MB of recording)",
     )
     parser.add_argument(
         "--resume", action="store_true", help="continue an interrupted run in --out"
@@ -236,7 +255,9 @@ def run(args: argparse.Namespace) -> int:
         loop = Loop(perceiver, params, operator, robot, settings=settings, sinks=[outputs])
         if args.rerun is not None:
             recording = rerun_log.to_file(outputs.rerun_part(), recording_id)
-            logger = rerun_log.RerunLogger(recording, params)
+            logger = rerun_log.RerunLogger(
+                recording, params, settings=rerun_log.RerunSettings(depth_every=args.rerun_every)
+            )
             loop.sinks.append(logger)
         state = outputs.loop_state()
         if state is not None:
