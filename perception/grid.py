@@ -513,6 +513,38 @@ def all_depth_points(
     return n
 
 
+@nb.njit(cache=True, nogil=True)
+def sample_depth(
+    depth: Any,
+    step: int,
+    inv_scale: float,
+    zmin: float,
+    zmax: float,
+    ray_x: Any,
+    ray_y: Any,
+    m: Any,
+    out: Any,
+) -> int:
+    """The valid pixels of a sparse lattice (every ``step``-th row and column, starting at
+    ``step // 2``) as float64 points through ``m`` ((3, 4) float64, optical -> stated frame):
+    the floor estimator's samples. Writes rows [0, n) of ``out`` ((>= lattice size, 3)
+    float64); returns n."""
+    h_px, w_px = depth.shape
+    n = 0
+    for v in range(step // 2, h_px, step):
+        by = np.float64(ray_y[v])
+        for u in range(step // 2, w_px, step):
+            z = np.float64(depth[v, u]) * inv_scale
+            if not (z > 0 and z >= zmin and z <= zmax):
+                continue
+            x = np.float64(ray_x[u]) * z
+            y = by * z
+            for k in range(3):
+                out[n, k] = m[k, 0] * x + m[k, 1] * y + m[k, 2] * z + m[k, 3]
+            n += 1
+    return n
+
+
 @nb.njit(cache=True, fastmath=True, nogil=True)
 def cloud_cell_stats(
     points: Any,

@@ -90,6 +90,53 @@ def _score_planes(
     return out
 
 
+@nb.njit(cache=True, nogil=True)
+def _band_moments(
+    points: Any, a: float, b: float, c: float, d: float, inner: float, outer: float
+) -> Any:
+    """One pass over the samples for a plane (a, b, c, d): the number within ``inner`` of
+    it, and the count, sum (3) and sum of outer products (3, 3) of those within ``outer``
+    (the moments of a least-squares refit)."""
+    n_inner = 0
+    n_outer = 0
+    s = np.zeros(3)
+    ss = np.zeros((3, 3))
+    for i in range(points.shape[0]):
+        x, y, z = points[i, 0], points[i, 1], points[i, 2]
+        h = abs(a * x + b * y + c * z + d)
+        if h < inner:
+            n_inner += 1
+        if h < outer:
+            n_outer += 1
+            s[0] += x
+            s[1] += y
+            s[2] += z
+            ss[0, 0] += x * x
+            ss[0, 1] += x * y
+            ss[0, 2] += x * z
+            ss[1, 1] += y * y
+            ss[1, 2] += y * z
+            ss[2, 2] += z * z
+    ss[1, 0] = ss[0, 1]
+    ss[2, 0] = ss[0, 2]
+    ss[2, 1] = ss[1, 2]
+    return n_inner, n_outer, s, ss
+
+
+def _plane_from_moments(
+    n: int, s: npt.NDArray[np.float64], ss: npt.NDArray[np.float64], up: npt.NDArray[np.float64]
+) -> Plane:
+    """The least-squares plane of ``n`` points from their sum and sum of outer products."""
+    centre = s / n
+    cov = ss / n - np.outer(centre, centre)
+    _, vectors = np.linalg.eigh(cov)
+    normal = vectors[:, 0]
+    if float(normal @ up) < 0:
+        normal = -normal
+    normal = normal / np.linalg.norm(normal)
+    return (float(normal[0]), float(normal[1]), float(normal[2]), -float(normal @ centre))
+
+
 class GroundEstimator:
     """Keeps the floor plane of one sensor across frames (``ground = "auto"``)."""
 
@@ -200,12 +247,12 @@ class GroundEstimator:
                 return GroundUpdate(None, "none" if not self.mounted else "stated", 0, n_pts)
             self.plane, self._inliers_at_estimate = found
             return GroundUpdate(self.plane, "estimated", found[1], n_pts)
-        heights = plane_heights(points, self.plane)
-        on_plane = np.abs(heights) < p.inlier_distance
-        n_in = int(on_plane.sum())
+        n_in, n_near, s1, ss1 = _band_moments(
+            points, *self.plane, p.inlier_distance, p.below_distance
+        )
         drifted = n_in < p.min_inliers or n_in < p.keep_fraction * self._inliers_at_estimate
         if not drifted:
-            drifted = self._drifted(points, heights)
+            drifted = self._drifted(points, n_near, s1, ss1)
         if not drifted:
             return GroundUpdate(self.plane, "kept", n_in, n_pts)
         found = self.ransac(points)
@@ -214,17 +261,24 @@ class GroundEstimator:
         self.plane, self._inliers_at_estimate = found
         return GroundUpdate(self.plane, "estimated", found[1], n_pts)
 
-    def _drifted(self, points: npt.NDArray[np.float64], heights: npt.NDArray[np.float64]) -> bool:
-        """Whether a least-squares refit near the kept plane disagrees with it."""
+    def _drifted(
+        self,
+        points: npt.NDArray[np.float64],
+        n_near: int,
+        s: npt.NDArray[np.float64],
+        ss: npt.NDArray[np.float64],
+    ) -> bool:
+        """Whether a least-squares refit on the samples near the kept plane (within
+        ``below_distance``; then again on those within ``inlier_distance`` of that fit)
+        disagrees with it by more than ``drift_angle`` or ``drift_offset``."""
         assert self.plane is not None
         p = self.params
-        near = np.abs(heights) < p.below_distance
-        if int(near.sum()) < p.min_inliers:
+        if n_near < p.min_inliers:
             return True
-        refit = fit_plane(points[near], self.up)
-        close = np.abs(plane_heights(points, refit)) < p.inlier_distance
-        if int(close.sum()) >= 3:
-            refit = fit_plane(points[close], self.up)
+        refit = _plane_from_moments(n_near, s, ss, self.up)
+        _, n_close, s2, ss2 = _band_moments(points, *refit, 0.0, p.inlier_distance)
+        if n_close >= 3:
+            refit = _plane_from_moments(n_close, s2, ss2, self.up)
         angle = angle_between(refit[:3], self.plane[:3])
         kept_h = float(np.dot(self.plane[:3], self.sensor_origin) + self.plane[3])
         new_h = float(np.dot(refit[:3], self.sensor_origin) + refit[3])

@@ -155,7 +155,7 @@ def warm_up() -> float:
     started = time.perf_counter()
     from interfaces.sensor import Intrinsics
     from perception.clusters import cluster_kernel
-    from perception.ground import _score_planes
+    from perception.ground import _band_moments, _score_planes
 
     rays = rays_for(Intrinsics(2, 2, 1.0, 1.0, 0.5, 0.5), 1)
     depth = np.full((2, 2), 1000, dtype=np.uint16)
@@ -184,6 +184,10 @@ def warm_up() -> float:
         count[0], cells[0], touched[0], np.empty(1, dtype=np.int32),
     )  # fmt: skip
     _score_planes(points, np.array([[0.0, 0.0, 1.0]]), np.zeros(1), 0.02, 0.1)
+    _band_moments(points, 0.0, 0.0, 1.0, 0.0, 0.02, 0.1)
+    grid_mod.sample_depth(
+        depth, 1, 1e-3, 0.1, 10.0, rays.ray_x, rays.ray_y, np.eye(4)[:3], np.empty((4, 3))
+    )
     tracker = Tracker()
     g = np.zeros((1, 10))
     g[0, 9] = 1.0
@@ -215,6 +219,9 @@ class Pipeline:
         if sensor.intrinsics is not None:
             check_intrinsics_fit(sensor.intrinsics, f"sensor {sensor.name or sensor.kind!r}")
         self._stated = stated_body2base(sensor)
+        self._optical2stated = self._stated.copy()
+        self._optical2stated[:3, :3] = self._stated[:3, :3] @ OPTICAL2BODY
+        self._optical2stated = np.ascontiguousarray(self._optical2stated[:3])
         self._auto = sensor.ground == "auto" and sensor.kind != "scan"
         self._ground = GroundEstimator(sensor, self.params.ground) if self._auto else None
         self.tracker = Tracker(self.params.tracking)
@@ -501,16 +508,13 @@ class Pipeline:
         """(N, 3) float64 valid sample points on a sparse pixel lattice, stated frame."""
         h, w = view.shape
         step = max(1, math.floor(math.sqrt(h * w / self.params.ground.samples)))
-        sub = view[step // 2 :: step, step // 2 :: step]
-        z = sub.astype(np.float64) * inv_scale
-        ok = np.isfinite(z) & (z > 0) & (z >= self.sensor.min_range) & (z <= self.sensor.max_range)
-        vv, uu = np.nonzero(ok)
-        zz = z[vv, uu]
-        rx = rays.ray_x[step // 2 :: step][uu].astype(np.float64)
-        ry = rays.ray_y[step // 2 :: step][vv].astype(np.float64)
-        pts_opt = np.stack([rx * zz, ry * zz, zz], axis=1)
-        rot = self._stated[:3, :3] @ OPTICAL2BODY
-        return pts_opt @ rot.T + self._stated[:3, 3]
+        size = len(range(step // 2, h, step)) * len(range(step // 2, w, step))
+        out = self._buffer("samples", (size, 3), np.float64)
+        n = grid_mod.sample_depth(
+            view, step, inv_scale, self.sensor.min_range, self.sensor.max_range,
+            rays.ray_x, rays.ray_y, self._optical2stated, out,
+        )  # fmt: skip
+        return out[:n]
 
     # -- point clouds ------------------------------------------------------------------
 
