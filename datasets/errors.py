@@ -1,13 +1,20 @@
 """The errors of the ``datasets`` package.
 
-:class:`DatasetError` (defined with the scene format in :mod:`datasets.scene`) is the
-base of all of them; every message names the file and, where there is one, the line,
-field or topic, and what was expected.
+:class:`DatasetError` is the base of all of them; every message names the file and,
+where there is one, the line, field or topic, and what was expected.
 """
 
 from __future__ import annotations
 
-from datasets.scene import DatasetError, SceneFileError
+from interfaces.errors import WallGuardError
+
+
+class DatasetError(WallGuardError):
+    """Base class of the ``datasets`` package's errors."""
+
+
+class SceneFileError(DatasetError, ValueError):
+    """A scene file is unreadable or breaks a rule; the message names file and field."""
 
 
 class RecordingError(DatasetError, ValueError):

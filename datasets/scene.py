@@ -58,7 +58,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from interfaces.errors import WallGuardError
+from datasets.errors import DatasetError, SceneFileError
 from interfaces.scene import (
     BoxObstacle,
     CircleObstacle,
@@ -71,14 +71,6 @@ from interfaces.scene import (
 
 #: Folder of the scene files shipped with WallGuard.
 SCENES_DIR = Path(__file__).resolve().parent / "scenes"
-
-
-class DatasetError(WallGuardError):
-    """Base class of the ``datasets`` package's errors."""
-
-
-class SceneFileError(DatasetError, ValueError):
-    """A scene file is unreadable or breaks a rule; the message names file and field."""
 
 
 _TOP = {"name", "duration", "dt", "params", "floor", "robot", "obstacles"}
