@@ -10,7 +10,8 @@ obstacles the impedance model needs (:class:`interfaces.Obstacle`, robot base fr
 Modules, in data-flow order: :mod:`~perception.camera` (rays, deprojection),
 :mod:`~perception.mount` (transforms, plane geometry), :mod:`~perception.ground` (floor
 estimation), :mod:`~perception.grid` (the ground-plane grid and compiled passes),
-:mod:`~perception.clusters`, :mod:`~perception.tracking`, :mod:`~perception.scan`,
+:mod:`~perception.clusters`, :mod:`~perception.tracking` (with
+:mod:`~perception.visibility`, the sensor's field of view for its memory), :mod:`~perception.scan`,
 :mod:`~perception.pipeline`; :mod:`~perception.io` reads depth-image and cloud files.
 """
 

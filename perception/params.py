@@ -39,6 +39,8 @@ Parameter file (TOML; every field optional, defaults shown)::
     measurement_sigma = 0.05   # m, standard deviation of a cluster's centroid
     initial_velocity_sigma = 1.0  # m/s, velocity uncertainty of a new track
     max_dt = 1.0               # s; a longer gap between frames restarts all tracks
+    memory_s = 3.0             # s, a confirmed track out of the sensor's view is kept this long (0: off)
+    memory_decay_s = 0.5       # s, time constant of a remembered track's velocity decay to zero
 """
 
 from __future__ import annotations
@@ -148,6 +150,8 @@ class TrackingParams:
     measurement_sigma: float = 0.05
     initial_velocity_sigma: float = 1.0
     max_dt: float = 1.0
+    memory_s: float = 3.0
+    memory_decay_s: float = 0.5
 
     def __post_init__(self) -> None:
         w = "TrackingParams"
@@ -160,6 +164,8 @@ class TrackingParams:
             w, "initial_velocity_sigma", self.initial_velocity_sigma, low=0.0, low_open=True
         )
         _check_number(w, "max_dt", self.max_dt, low=0.0, low_open=True)
+        _check_number(w, "memory_s", self.memory_s, low=0.0)
+        _check_number(w, "memory_decay_s", self.memory_decay_s, low=0.0, low_open=True)
 
 
 @dataclass(frozen=True, slots=True)

@@ -50,6 +50,7 @@ from perception.mount import BASE_FLOOR, Plane, level_transform, stated_body2bas
 from perception.params import PerceptionParams
 from perception.scan import scan_points
 from perception.tracking import Tracker
+from perception.visibility import CameraView, RangeView, ScanView, View
 
 STAGES = ("ground", "deproject", "voxel", "cluster", "track")
 
@@ -62,6 +63,7 @@ class _Geometry:
     m: npt.NDArray[np.float32]  # (3, 4) optical -> base
     spec: GridSpec
     band: tuple[float, float]
+    view: CameraView
 
 
 class _LazyPoints:
@@ -103,6 +105,9 @@ class PerceptionResult:
         timestamp, index: the frame's.
         n_valid: points (pixels) with data within the range limits.
         n_obstacle_points: points within the height band (before the support filters).
+        remembered: ids of the obstacles reported from memory: confirmed tracks out of
+            the sensor's view this frame, not detected (``tracking.memory_s``;
+            :mod:`perception.tracking`); they have ``n_points = 0``.
     """
 
     obstacles: tuple[Obstacle, ...]
@@ -116,6 +121,7 @@ class PerceptionResult:
     n_valid: int
     n_obstacle_points: int
     _lazy: _LazyPoints = field(repr=False)
+    remembered: tuple[int, ...] = ()
 
     @property
     def detections(self) -> tuple[Obstacle, ...]:
@@ -324,9 +330,10 @@ class Pipeline:
         n_valid: int,
         n_candidates: int,
         lazy: _LazyPoints,
+        view: View | None,
     ) -> PerceptionResult:
         timestamp = float(frame.timestamp)
-        obstacles = self.tracker.update_geometry(clusters.geometry, timestamp, base_motion)
+        obstacles = self.tracker.update_geometry(clusters.geometry, timestamp, base_motion, view)
         marks.append(time.perf_counter_ns())
         timings = {name: (marks[i + 1] - marks[i]) * 1e-9 for i, name in enumerate(STAGES)}
         timings["total"] = (marks[-1] - marks[0]) * 1e-9
@@ -342,6 +349,7 @@ class Pipeline:
             n_valid=n_valid,
             n_obstacle_points=n_candidates,
             _lazy=lazy,
+            remembered=self.tracker.remembered_ids,
         )
 
     def _bin_buffers(
@@ -470,6 +478,7 @@ class Pipeline:
             int(n_valid),
             int(n),
             _LazyPoints(compute),
+            geo.view,
         )
 
     def _depth_geometry(self, plane: Plane | None, status: GroundStatus, rays: Any) -> _Geometry:
@@ -493,11 +502,18 @@ class Pipeline:
                 self.params.voxel_size,
                 self.params.max_grid_cells,
             )
+            assert self.sensor.intrinsics is not None
             geo = _Geometry(
                 body2base,
                 np.ascontiguousarray(optical2base[:3], dtype=np.float32),
                 spec,
                 self._band(status),
+                CameraView.of(
+                    self.sensor.intrinsics,
+                    optical2base,
+                    self.sensor.min_range,
+                    self.sensor.max_range,
+                ),
             )
             self._geometry_cache[key] = geo
         return geo
@@ -541,6 +557,20 @@ class Pipeline:
         hmin, hmax = self._band(status)
         spec = self._round_grid(sensor2base[:3, 3], self.sensor.max_range)
         marks.append(time.perf_counter_ns())
+        frustum = None
+        if self.sensor.intrinsics is not None:
+            optical2base = body2base.copy()
+            optical2base[:3, :3] = body2base[:3, :3] @ OPTICAL2BODY
+            frustum = CameraView.of(
+                self.sensor.intrinsics, optical2base, 0.0, self.sensor.max_range
+            )
+        origin = sensor2base[:3, 3]
+        view = RangeView(
+            (float(origin[0]), float(origin[1]), float(origin[2])),
+            self.sensor.min_range,
+            self.sensor.max_range,
+            frustum,
+        )
         return self._points_path(
             frame,
             points,
@@ -555,6 +585,7 @@ class Pipeline:
             body2base,
             plane,
             status,
+            view,
             min_cell_points=self.params.min_cell_points,
             min_cluster_points=self.params.min_cluster_points,
         )
@@ -591,6 +622,7 @@ class Pipeline:
         body2base: npt.NDArray[np.float64],
         plane: Plane | None,
         status: GroundStatus,
+        view: View | None,
         *,
         min_cell_points: int,
         min_cluster_points: int,
@@ -643,6 +675,7 @@ class Pipeline:
             int(n_valid),
             int(n),
             _LazyPoints(compute),
+            view,
         )
 
     # -- scans -------------------------------------------------------------------------
@@ -654,6 +687,16 @@ class Pipeline:
         marks = [t_start]
         body2base = self._stated
         spec = self._round_grid(body2base[:3, 3], hi)
+        view: ScanView | None = None  # an empty range window: no memory
+        if hi > lo:
+            view = ScanView.of(
+                body2base,
+                float(frame.angle_min),
+                float(frame.angle_increment),
+                points.shape[0],
+                lo,
+                hi,
+            )
         marks.append(time.perf_counter_ns())
         return self._points_path(
             frame,
@@ -669,6 +712,7 @@ class Pipeline:
             body2base,
             BASE_FLOOR,
             "known",
+            view,
             min_cell_points=1,
             min_cluster_points=self.params.scan_min_cluster_points,
         )

@@ -19,10 +19,35 @@ per track. Per frame:
 4. update matched tracks; start a tentative track for every unmatched detection;
 5. a track is confirmed after ``confirm_frames`` hits; a tentative track is dropped at its
    first miss, a confirmed one after more than ``max_misses`` consecutive misses (it
-   coasts, shifted by its prediction, until then).
+   coasts, shifted by its prediction, until then);
+6. memory (with a ``view`` of what the sensor can see this frame,
+   :mod:`perception.visibility`, and ``memory_s > 0``): a confirmed track that was not
+   detected and whose predicted footprint lies wholly outside the view (beside or
+   behind the robot, nearer than the minimum range, beyond the maximum, below the
+   image) was not missed - the sensor could not have seen it. It is *remembered*: its
+   misses are not counted, it stays where it is in the world (carried by the
+   ego-motion only, no prediction), its velocity decays to zero with time constant
+   ``memory_decay_s``, and it is dropped once ``memory_s`` seconds have passed since
+   it was last detected. Inside the view an undetected track is missed as in step 5,
+   so an obstacle removed in view disappears after ``max_misses`` frames.
+
+   Obstacles usually leave the view a part at a time: the detected cluster is only
+   the part still in view, and its nearest point slides along the obstacle. So each
+   track also remembers the measured nearest points of its detections (static in the
+   world, carried by the ego-motion) while they are out of view and younger than
+   ``memory_s``; a remembered point that comes back into view is forgotten (the
+   sensor sees there again). A track's reported nearest point is the nearer of its
+   own and its remembered points, so the clearance follows the robot along an
+   obstacle it passes; a confirmed track lost in view (more than ``max_misses``
+   misses) whose remembered points are all out of view is kept on those points.
+   This is the out-of-view persistence of a costmap (Nav2's spatio-temporal voxel
+   layer keeps voxels outside the frustum until they decay), per track.
 
 The reported obstacles are the confirmed tracks: the measured geometry of this frame's
-cluster (so ``nearest`` is exactly what the sensor saw) with the filtered velocity.
+cluster (so ``nearest`` is exactly what the sensor saw) with the filtered velocity;
+coasting tracks are their last geometry shifted by their prediction, remembered ones
+their last geometry where it was, with ``n_points = 0`` (their ids:
+:attr:`Tracker.remembered_ids`).
 """
 
 from __future__ import annotations
@@ -40,14 +65,20 @@ from interfaces.obstacle import Obstacle
 from perception.clusters import (
     G_CX,
     G_CY,
+    G_EX,
+    G_EY,
+    G_EZ,
+    G_HEIGHT,
     G_NX,
     G_NY,
+    G_POINTS,
     N_GEOMETRY,
     geometry_from_obstacles,
     obstacle_from_geometry,
 )
 from perception.errors import FrameError
 from perception.params import TrackingParams
+from perception.visibility import View, footprint_boxes, footprint_corners
 
 
 @nb.njit(cache=True, nogil=True)
@@ -123,22 +154,26 @@ def _correct(
 
 
 @nb.njit(cache=True, nogil=True)
-def _report(x: Any, hits: Any, misses: Any, track_geometry: Any, confirm_frames: int) -> Any:
-    """Indices of the confirmed tracks and their geometry, coasting ones shifted by their
-    prediction."""
+def _report(
+    x: Any, hits: Any, seen: Any, remembered: Any, track_geometry: Any, confirm_frames: int
+) -> Any:
+    """Indices of the confirmed tracks and their geometry, those not seen this frame
+    shifted by their prediction (remembered ones with no supporting points)."""
     shown = np.flatnonzero(hits >= confirm_frames)
     g = np.empty((shown.size, track_geometry.shape[1]))
     for k in range(shown.size):
         i = shown[k]
         for c in range(track_geometry.shape[1]):
             g[k, c] = track_geometry[i, c]
-        if misses[i] > 0:
+        if not seen[i]:
             dx = x[i, 0] - track_geometry[i, G_CX]
             dy = x[i, 1] - track_geometry[i, G_CY]
             g[k, G_NX] += dx
             g[k, G_NY] += dy
             g[k, G_CX] += dx
             g[k, G_CY] += dy
+        if remembered[i]:
+            g[k, G_POINTS] = 0.0
     return shown, g
 
 
@@ -158,12 +193,25 @@ class Tracker:
         self._hits = np.zeros(0, dtype=np.int64)
         self._misses = np.zeros(0, dtype=np.int64)
         self._geometry = np.zeros((0, N_GEOMETRY))  # last measured geometry per track
+        self._footprint = np.zeros((0, 4, 2))  # last measured footprint corners, m
+        # remembered parts: (track row, x, y, z low, z high, time seen), base frame
+        self._samples = np.zeros((0, 6))
+        self._last_seen = np.zeros(0)  # s, time of each track's last detection
+        self._seen = np.zeros(0, dtype=bool)  # detected (or started) this frame
+        self._remembered = np.zeros(0, dtype=bool)  # out of view and kept this frame
         self._t: float | None = None
+        self._shown_remembered: tuple[int, ...] = ()
 
     @property
     def n_tracks(self) -> int:
         """Tracks alive, tentative and confirmed."""
         return int(self._ids.size)
+
+    @property
+    def remembered_ids(self) -> tuple[int, ...]:
+        """Ids of the obstacles of the last update that were reported from memory (out
+        of the sensor's view, not detected), in the order they were reported."""
+        return self._shown_remembered
 
     def velocity_sigma(self) -> npt.NDArray[np.float64]:
         """(T,) float64 standard deviation of each track's velocity, m/s, per axis."""
@@ -174,6 +222,7 @@ class Tracker:
         detections: Sequence[Obstacle],
         t: float,
         base_motion: tuple[float, float, float] | None = None,
+        view: View | None = None,
     ) -> tuple[Obstacle, ...]:
         """Advance the tracks to time ``t`` with this frame's detections.
 
@@ -182,17 +231,20 @@ class Tracker:
             t: the frame's time, seconds; must not decrease.
             base_motion: (dx, dy, dtheta) m, m, rad: the pose of the current base frame in
                 the previous one (odometry since the previous frame), or None.
+            view: what the sensor could see this frame (base frame), or None: then
+                every track counts as in view (no memory).
 
         Returns:
             the confirmed tracks as obstacles (ids stable across frames), nearest first.
         """
-        return self.update_geometry(geometry_from_obstacles(detections), t, base_motion)
+        return self.update_geometry(geometry_from_obstacles(detections), t, base_motion, view)
 
     def update_geometry(
         self,
         geometry: npt.NDArray[np.float64],
         t: float,
         base_motion: tuple[float, float, float] | None = None,
+        view: View | None = None,
     ) -> tuple[Obstacle, ...]:
         """As :meth:`update`, with the detections as a (k, 10) float64 geometry table
         (:func:`perception.clusters.geometry_of`); the pipeline's fast path."""
@@ -218,7 +270,9 @@ class Tracker:
 
         n_det = geometry.shape[0]
         rows = cols = np.zeros(0, dtype=np.int64)
+        memory = view is not None and prm.memory_s > 0
         if self.n_tracks:
+            before = self._x[:, :2].copy()
             cost = _predict_cost(
                 self._x, self._p, dt, prm.accel_sigma**2, geometry[:, G_CX : G_CY + 1]
             )
@@ -228,6 +282,9 @@ class Tracker:
                 )
                 keep = cost[rows, cols] <= prm.gate
                 rows, cols = rows[keep], cols[keep]
+            hit = np.zeros(self.n_tracks, dtype=bool)
+            hit[rows] = True
+            held = self._out_of_view(hit, view)
             alive = _correct(
                 self._x,
                 self._p,
@@ -241,23 +298,134 @@ class Tracker:
                 prm.confirm_frames,
                 prm.max_misses,
             )
+            self._last_seen[hit] = t
+            if rows.size:
+                self._footprint[rows] = footprint_corners(*footprint_boxes(self._geometry[rows]))
+            self._seen = hit
+            self._remembered = held
+            if memory:
+                assert view is not None
+                self._forget(view, t)  # what the sensor sees now, or saw too long ago
+            if held.any():
+                # not missed (the sensor could not see it): coast until the memory lapses
+                self._misses[held] -= 1
+                alive[held] = t - self._last_seen[held] <= prm.memory_s
+            if memory:
+                # lost in view, but parts of it out of view are remembered: keep those
+                confirmed = self._hits >= prm.confirm_frames
+                parts = np.bincount(self._samples[:, 0].astype(np.int64), minlength=hit.size)
+                lost = ~hit & ~held & confirmed & (self._misses > prm.max_misses) & (parts > 0)
+                alive[lost] = True
+                remembered = held | lost
+                self._remembered = remembered
+                # remembered tracks and parts stay where they are in the world (carried by
+                # the ego-motion only; no prediction), their velocity fading
+                self._x[remembered, :2] = before[remembered]
+                self._x[remembered, 2:] *= math.exp(-dt / prm.memory_decay_s)
             if not alive.all():
                 self._keep(alive)
         if cols.size < n_det:
             new = np.ones(n_det, dtype=bool)
             new[cols] = False
-            self._start(geometry[new])
+            self._start(geometry[new], t)
+        if memory:
+            self._remember_seen(t)
 
-        shown, g = _report(self._x, self._hits, self._misses, self._geometry, prm.confirm_frames)
+        shown, g = _report(
+            self._x, self._hits, self._seen, self._remembered, self._geometry, prm.confirm_frames
+        )
+        self._shown_remembered = ()
         if shown.size == 0:
             return ()
+        if self._samples.shape[0]:
+            self._nearest_remembered(shown, g)
         ids = self._ids[shown]
         order = np.lexsort((ids, np.hypot(g[:, G_NX], g[:, G_NY]))).tolist()
         vel = self._x[shown, 2:].tolist()
         id_list = ids.tolist()
+        remembered = self._remembered[shown].tolist()
+        self._shown_remembered = tuple(id_list[i] for i in order if remembered[i])
         return tuple(
             obstacle_from_geometry(id_list[i], g[i], (vel[i][0], vel[i][1])) for i in order
         )
+
+    def _out_of_view(self, hit: npt.NDArray[np.bool_], view: View | None) -> npt.NDArray[np.bool_]:
+        """(T,) bool: confirmed tracks not detected this frame whose predicted footprint
+        lies outside ``view`` (all False without a view or with the memory off)."""
+        held = np.zeros(hit.size, dtype=bool)
+        if view is None or self.params.memory_s <= 0:
+            return held
+        candidates = np.flatnonzero(~hit & (self._hits >= self.params.confirm_frames))
+        if candidates.size == 0:
+            return held
+        g = self._geometry[candidates]
+        corners = self._predicted_footprint(candidates)
+        lo = np.empty((candidates.size, 3))
+        hi = np.empty((candidates.size, 3))
+        lo[:, :2] = corners.min(axis=1)
+        hi[:, :2] = corners.max(axis=1)
+        lo[:, 2] = g[:, G_HEIGHT] - g[:, G_EZ]
+        hi[:, 2] = g[:, G_HEIGHT]
+        held[candidates] = ~np.asarray(view.sees(lo, hi), dtype=bool)
+        return held
+
+    def _forget(self, view: View, t: float) -> None:
+        """Drop the remembered parts that are in view now or older than ``memory_s``."""
+        s = self._samples
+        if s.shape[0] == 0:
+            return
+        lo = s[:, [1, 2, 3]]
+        hi = s[:, [1, 2, 4]]
+        keep = (t - s[:, 5] <= self.params.memory_s) & ~np.asarray(view.sees(lo, hi), dtype=bool)
+        self._samples = s[keep]
+
+    def _remember_seen(self, t: float) -> None:
+        """Remember the measured nearest point of this frame's detections (a point on the
+        obstacle's surface: as the robot passes an obstacle, these points trace the part
+        that leaves the view)."""
+        seen = np.flatnonzero(self._seen)
+        if seen.size == 0:
+            return
+        g = self._geometry[seen]
+        new = np.empty((seen.size, 6))
+        new[:, 0] = seen
+        new[:, 1:3] = g[:, G_NX : G_NY + 1]
+        new[:, 3] = g[:, G_HEIGHT] - g[:, G_EZ]
+        new[:, 4] = g[:, G_HEIGHT]
+        new[:, 5] = t
+        self._samples = np.concatenate([self._samples, new])
+
+    def _nearest_remembered(self, shown: npt.NDArray[np.int64], g: npt.NDArray[np.float64]) -> None:
+        """Report the nearest remembered part of each shown track where it is nearer than
+        the track's own nearest point; a track lost in view (no measured geometry left)
+        gets its centroid and extent from its remembered parts too."""
+        s = self._samples
+        n = self.n_tracks
+        track = s[:, 0].astype(np.int64)
+        d = np.hypot(s[:, 1], s[:, 2])
+        order = np.lexsort((d, track))
+        first = order[np.r_[True, track[order][1:] != track[order][:-1]]]
+        best = np.full(n, -1, dtype=np.int64)
+        best[track[first]] = first
+        b = best[shown]
+        has = b >= 0
+        rows = np.flatnonzero(has)
+        closer = d[b[rows]] < np.hypot(g[rows, G_NX], g[rows, G_NY])
+        rows_c = rows[closer]
+        g[rows_c, G_NX] = s[b[rows_c], 1]
+        g[rows_c, G_NY] = s[b[rows_c], 2]
+        lost = self._remembered[shown] & (self._misses[shown] > self.params.max_misses) & has
+        for k in np.flatnonzero(lost):
+            part = s[track == shown[k], 1:3]
+            g[k, G_CX : G_CY + 1] = part.mean(axis=0)
+            g[k, G_EX : G_EY + 1] = part.max(axis=0) - part.min(axis=0)
+            nearest = part[np.argmin(np.hypot(part[:, 0], part[:, 1]))]
+            g[k, G_NX : G_NY + 1] = nearest
+
+    def _predicted_footprint(self, tracks: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
+        """(k, 4, 2) footprint corners of tracks, shifted by their prediction."""
+        shift = self._x[tracks, :2] - self._geometry[tracks, G_CX : G_CY + 1]
+        return self._footprint[tracks] + shift[:, None, :]
 
     # -- bookkeeping ----------------------------------------------------------------------
 
@@ -276,6 +444,8 @@ class Tracker:
         g = self._geometry
         for a, b in ((G_NX, G_NY), (G_CX, G_CY)):
             g[:, a : b + 1] = (g[:, a : b + 1] - shift) @ rot_t.T
+        self._footprint = (self._footprint - shift) @ rot_t.T
+        self._samples[:, 1:3] = (self._samples[:, 1:3] - shift) @ rot_t.T
 
     def _keep(self, alive: npt.NDArray[np.bool_]) -> None:
         self._x = self._x[alive]
@@ -284,8 +454,17 @@ class Tracker:
         self._misses = self._misses[alive]
         self._geometry = self._geometry[alive]
         self._ids = self._ids[alive]
+        self._last_seen = self._last_seen[alive]
+        self._footprint = self._footprint[alive]
+        if self._samples.shape[0]:
+            track = self._samples[:, 0].astype(np.int64)
+            self._samples = self._samples[alive[track]]
+            renumber = np.cumsum(alive) - 1
+            self._samples[:, 0] = renumber[self._samples[:, 0].astype(np.int64)]
+        self._seen = self._seen[alive]
+        self._remembered = self._remembered[alive]
 
-    def _start(self, geometry: npt.NDArray[np.float64]) -> None:
+    def _start(self, geometry: npt.NDArray[np.float64], t: float) -> None:
         prm = self.params
         n = geometry.shape[0]
         x = np.zeros((n, 4))
@@ -299,4 +478,10 @@ class Tracker:
         self._hits = np.concatenate([self._hits, np.ones(n, dtype=np.int64)])
         self._misses = np.concatenate([self._misses, np.zeros(n, dtype=np.int64)])
         self._ids = np.concatenate([self._ids, np.arange(self._next_id, self._next_id + n)])
+        self._last_seen = np.concatenate([self._last_seen, np.full(n, t)])
+        self._footprint = np.concatenate(
+            [self._footprint, footprint_corners(*footprint_boxes(geometry))]
+        )
+        self._seen = np.concatenate([self._seen, np.ones(n, dtype=bool)])
+        self._remembered = np.concatenate([self._remembered, np.zeros(n, dtype=bool)])
         self._next_id += n
