@@ -256,8 +256,12 @@ class SensorDescription:
         return _sensor_from_dict(data, where)
 
     @classmethod
-    def load(cls, path: str | Path) -> SensorDescription:
-        """Read a sensor description TOML file."""
+    def load(cls, path: str | Path, ignore: tuple[str, ...] = ()) -> SensorDescription:
+        """Read a sensor description TOML file.
+
+        ``ignore`` names top-level tables another reader owns (the datasets' sensor presets
+        carry a ``[noise]`` table for the renderer), dropped before validation.
+        """
         p = Path(path)
         if not p.is_file():
             message = f"sensor description file not found: {str(p)!r}"
@@ -267,6 +271,8 @@ class SensorDescription:
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
             message = f"{p}: not valid TOML: {exc}"
             raise SensorFileError(message) from exc
+        for key in ignore:
+            data.pop(key, None)
         return _sensor_from_dict(data, str(p))
 
     def to_dict(self) -> dict[str, Any]:

@@ -16,7 +16,7 @@ from typing import Any, Literal
 import numpy as np
 
 from interfaces.frames import CloudFrame, DepthFrame
-from interfaces.sensor import SensorDescription, SensorFileError
+from interfaces.sensor import SensorDescription
 from perception.camera import DEPTH_DTYPES
 from perception.errors import InputFileError
 
@@ -118,16 +118,4 @@ def load_frame(
 def load_sensor(path: str | Path) -> SensorDescription:
     """A sensor description TOML file; a ``[noise]`` table (the renderer's noise model in
     the datasets' sensor presets) is allowed and ignored."""
-    import tomllib
-
-    p = Path(path)
-    if not p.is_file():
-        message = f"sensor description file not found: {str(p)!r}"
-        raise FileNotFoundError(message)
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        message = f"{p}: not valid TOML: {exc}"
-        raise SensorFileError(message) from exc
-    data.pop("noise", None)
-    return SensorDescription.from_dict(data, str(p))
+    return SensorDescription.load(path, ignore=("noise",))
