@@ -734,6 +734,58 @@ def check_cloud(points: Any, where: str = "cloud frame") -> npt.NDArray[np.float
     return points
 
 
+def cluster_points(
+    points: npt.NDArray[np.floating],
+    transform: npt.NDArray[np.float64],
+    spec: GridSpec,
+    params: PerceptionParams,
+) -> tuple[npt.NDArray[np.int32], Any]:
+    """Bin a cloud into the ground-plane cells of ``spec`` and cluster the occupied cells.
+
+    Args:
+        points: (N, 3) float metres, any frame; rows with NaN are skipped.
+        transform: (4, 4) or (3, 4) float64 from that frame to the levelled base frame.
+        spec: the grid; params: height band and support filters.
+
+    Returns:
+        the per-cell point counts (spec.size,) int32 and the clusters.
+    """
+    count = np.zeros(spec.size, dtype=np.int32)
+    cells = np.empty((spec.size, grid_mod.N_CELL_STATS), dtype=np.float32)
+    touched = np.empty(spec.size, dtype=np.int32)
+    m = np.ascontiguousarray(transform[:3], dtype=np.float64)
+    _, _, n_touched = grid_mod.cloud_cell_stats(
+        points,
+        m,
+        0.0,
+        math.inf,
+        params.min_height,
+        params.max_height,
+        spec.x0,
+        spec.y0,
+        1.0 / spec.cell,
+        spec.nx,
+        spec.ny,
+        count,
+        cells,
+        touched,
+        np.empty(points.shape[0], dtype=np.int32),
+    )
+    clusters = cluster(
+        cells,
+        count,
+        touched,
+        n_touched,
+        spec,
+        np.full(spec.size, -1, dtype=np.int32),
+        min_cell_points=params.min_cell_points,
+        min_cluster_points=params.min_cluster_points,
+        min_cluster_cells=params.min_cluster_cells,
+        connectivity=params.connectivity,
+    )
+    return count, clusters
+
+
 def detect(
     points_base: npt.NDArray[np.floating],
     params: PerceptionParams | None = None,
@@ -765,37 +817,5 @@ def detect(
         p.voxel_size,
         p.max_grid_cells,
     )
-    count = np.zeros(spec.size, dtype=np.int32)
-    cells = np.empty((spec.size, grid_mod.N_CELL_STATS), dtype=np.float32)
-    touched = np.empty(spec.size, dtype=np.int32)
-    m = np.ascontiguousarray(level[:3], dtype=np.float64)
-    _, _, n_touched = grid_mod.cloud_cell_stats(
-        pts,
-        m,
-        0.0,
-        math.inf,
-        p.min_height,
-        p.max_height,
-        spec.x0,
-        spec.y0,
-        1.0 / spec.cell,
-        spec.nx,
-        spec.ny,
-        count,
-        cells,
-        touched,
-        np.empty(pts.shape[0], dtype=np.int32),
-    )
-    clusters = cluster(
-        cells,
-        count,
-        touched,
-        n_touched,
-        spec,
-        np.full(spec.size, -1, dtype=np.int32),
-        min_cell_points=p.min_cell_points,
-        min_cluster_points=p.min_cluster_points,
-        min_cluster_cells=p.min_cluster_cells,
-        connectivity=p.connectivity,
-    )
+    _, clusters = cluster_points(pts, level, spec, p)
     return clusters.detections

@@ -11,47 +11,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from perception import PerceptionParams, detect
-from perception.clusters import cluster
-from perception.grid import GridSpec, cloud_cell_stats
+from perception.grid import GridSpec
+from perception.pipeline import cluster_points
 
 V = 0.05  # voxel size of these tests
 
 
 def _bin(points: np.ndarray, params: PerceptionParams):  # type: ignore[no-untyped-def]
     spec = GridSpec.covering(-1.0, 4.0, -2.0, 2.0, params.voxel_size, 10**6)
-    count = np.zeros(spec.size, dtype=np.int32)
-    cells = np.empty((spec.size, 12), dtype=np.float32)
-    touched = np.empty(spec.size, dtype=np.int32)
-    m = np.eye(4)[:3]
-    _, _, n_touched = cloud_cell_stats(
-        points,
-        m,
-        0.0,
-        math.inf,
-        params.min_height,
-        params.max_height,
-        spec.x0,
-        spec.y0,
-        1.0 / spec.cell,
-        spec.nx,
-        spec.ny,
-        count,
-        cells,
-        touched,
-        np.empty(points.shape[0], dtype=np.int32),
-    )
-    clusters = cluster(
-        cells,
-        count,
-        touched,
-        n_touched,
-        spec,
-        np.full(spec.size, -1, dtype=np.int32),
-        min_cell_points=params.min_cell_points,
-        min_cluster_points=params.min_cluster_points,
-        min_cluster_cells=params.min_cluster_cells,
-        connectivity=params.connectivity,
-    )
+    count, clusters = cluster_points(points, np.eye(4), spec, params)
     return spec, count, clusters
 
 
