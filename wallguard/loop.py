@@ -80,12 +80,15 @@ class Perceived:
         velocities_world: (P, 2) m/s, the obstacles' velocities in the odometry frame.
         timings: seconds per perception stage (keys of :data:`wallguard.latency.STAGES`).
         raw: the perceiver's own result (``perception.PerceptionResult``), or None.
+        remembered: ids of the obstacles reported from perception's memory (out of the
+            sensor's view now, seen within ``memory_s``).
     """
 
     obstacles: tuple[Obstacle, ...]
     velocities_world: FloatArray
     timings: Mapping[str, float] = field(default_factory=dict)
     raw: Any = None
+    remembered: frozenset[int] = frozenset()
 
     @property
     def points_base(self) -> FloatArray | None:

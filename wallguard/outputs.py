@@ -21,7 +21,8 @@ File formats (SI units; frames: ``world`` is the odometry frame, ``base`` the ro
 ``obstacles.jsonl``: ``{"frame", "timestamp", "pose": [x, y, theta], "obstacles": [{"id",
 "nearest": [x, y] (base), "nearest_world": [x, y], "centroid": [x, y, z] (base), "extent":
 [dx, dy, dz], "height", "n_points", "velocity": [vx, vy] (base), "velocity_world",
-"distance" (|nearest|, m), "layer" (0 = outermost wall, -1 outside)}], "detections": [...]}``:
+"distance" (|nearest|, m), "layer" (0 = outermost wall, -1 outside), "remembered" (out of the
+sensor's view, reported from perception's memory)}], "detections": [...]}``:
 ``obstacles`` are the confirmed tracks the model used; ``detections`` (perception runs
 only) this frame's clusters before tracking, in the same form as ``Obstacle.to_json``.
 
@@ -98,6 +99,7 @@ def obstacle_record(tick: Tick) -> dict[str, Any]:
         entry["velocity_world"] = [float(v) for v in tick.velocities_world[k]]
         entry["distance"] = float(math.hypot(*o.nearest))
         entry["layer"] = int(tick.layers[k]) if k < len(tick.layers) else -1
+        entry["remembered"] = o.id in tick.perceived.remembered
         obstacles.append(entry)
     record: dict[str, Any] = {
         "frame": tick.index,

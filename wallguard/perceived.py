@@ -93,6 +93,7 @@ class PipelinePerceiver:
             velocities_world=rotate_to_world(pose[2], velocities_base),
             timings=dict(result.timings),
             raw=result,
+            remembered=frozenset(getattr(result, "remembered", ())),
         )
 
 
@@ -141,6 +142,8 @@ class MultiSensorPerceiver:
             velocities_world=np.concatenate(velocities).reshape(-1, 2),
             timings=result.timings,
             raw=result.raw,
+            # this sensor's remembered tracks (the others' are held from their last frame)
+            remembered=frozenset(number * self.id_stride + i for i in result.remembered),
         )
 
 

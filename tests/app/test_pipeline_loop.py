@@ -173,3 +173,59 @@ def test_robot_specifications():
     for bad in ("create2", "roomba", "sim:fast"):
         with pytest.raises(SessionError, match="--robot"):
             RobotChoice.parse(bad)
+
+
+def test_obstacles_out_of_view_are_flagged_as_remembered_in_what_the_loop_sees():
+    """A pillar the robot drives past leaves the forward camera's view; the loop still gets
+    it, flagged as remembered, and ``obstacles.jsonl`` says so."""
+    from datasets.scene import scene_from_dict
+    from wallguard.perceived import depth_obstacle_source
+
+    scene = scene_from_dict(
+        {
+            "robot": {"goal": [4.0, 0.0]},
+            "obstacles": [{"kind": "circle", "center": [1.5, 0.45], "radius": 0.1, "height": 0.6}],
+        }
+    )
+    source = depth_obstacle_source(scene, "realsense-d435", width=160, height=120, noise=False)
+    seen, remembered_later = set(), set()
+    for k in range(31):  # 0.1 m steps from x = 0 to x = 3: the pillar ends up behind
+        pose = (0.1 * k, 0.0, 0.0)
+        perceived = source.perceiver.perceive(source.renderer.frame(pose, 0.1 * k, index=k), pose)
+        if pose[0] < 0.8:
+            seen |= {o.id for o in perceived.obstacles if o.id not in perceived.remembered}
+        if pose[0] > 1.9:
+            remembered_later |= {o.id for o in perceived.obstacles if o.id in perceived.remembered}
+    assert seen and remembered_later and remembered_later <= seen
+
+    # the obstacles.jsonl line of such a frame carries the flag
+    import numpy as np
+
+    from wallguard.latency import FrameTimes
+    from wallguard.loop import Tick
+    from wallguard.outputs import obstacle_record
+
+    n = len(perceived.obstacles)
+    tick = Tick(
+        index=30,
+        timestamp=3.0,
+        t=3.0,
+        dt=0.1,
+        pose=pose,
+        obstacles=perceived.obstacles,
+        obstacles_world=np.zeros((n, 2)),
+        velocities_world=np.zeros((n, 2)),
+        layers=np.full(n, -1),
+        nominal=np.zeros(2),
+        velocity=np.zeros(2),
+        force=np.zeros(2),
+        layer_forces=np.zeros((2, 2)),
+        wheels=(0.0, 0.0),
+        saturated=False,
+        times=FrameTimes(30, 3.0, 0.0, 0.0, (0.0,) * 5, 0.0, 0.0, 0.0),
+        frame=None,
+        perceived=perceived,
+    )
+    flags = {o["id"]: o["remembered"] for o in obstacle_record(tick)["obstacles"]}
+    assert flags and all(flags[i] for i in remembered_later if i in flags)
+    assert any(flags.values())
