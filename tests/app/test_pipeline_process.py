@@ -76,6 +76,24 @@ def corridor(tmp_path_factory, one_thread):
     return sequence, runs, root
 
 
+def interrupted_at(monkeypatch, n_frames: int, argv: list[str]) -> int:
+    """Run the CLI with a Ctrl-C arriving as frame ``n_frames`` is written; its exit status."""
+    real_write = out_files.RunOutputs.write
+    calls = {"n": 0}
+
+    def write_then_interrupt(self, tick):
+        calls["n"] += 1
+        if calls["n"] == n_frames:
+            raise KeyboardInterrupt
+        real_write(self, tick)
+
+    monkeypatch.setattr(out_files.RunOutputs, "write", write_then_interrupt)
+    try:
+        return main(argv)
+    finally:
+        monkeypatch.setattr(out_files.RunOutputs, "write", real_write)
+
+
 def test_processing_writes_the_four_files_with_one_row_per_frame(corridor):
     _, runs, _ = corridor
     folder = runs["pipeline"]
@@ -180,18 +198,8 @@ def test_an_interrupted_run_leaves_nothing_that_looks_complete_and_resume_finish
         "--perception-params",
         str(one_thread),
     ]
-    real_write = out_files.RunOutputs.write
-    calls = {"n": 0}
-
-    def write_then_interrupt(self, tick):
-        calls["n"] += 1
-        if calls["n"] == 47:  # Ctrl-C between checkpoints (after frame 40)
-            raise KeyboardInterrupt
-        real_write(self, tick)
-
-    monkeypatch.setattr(out_files.RunOutputs, "write", write_then_interrupt)
-    assert main(argv) == 130  # the CLI's exit status after Ctrl-C
-    monkeypatch.setattr(out_files.RunOutputs, "write", real_write)
+    # Ctrl-C between checkpoints (after frame 40); 130 is the CLI's exit status after Ctrl-C
+    assert interrupted_at(monkeypatch, 47, argv) == 130
     assert [p.name for p in target.iterdir()] == [out_files.PARTIAL]  # nothing final
     assert not (tmp_path / "resumed.rrd").exists()
     # a plain rerun refuses to clobber the interrupted run
@@ -218,18 +226,8 @@ def test_resume_with_different_settings_is_refused_naming_them(
 ):
     sequence, _, _ = corridor
     target = tmp_path / "out"
-    calls = {"n": 0}
-    real_write = out_files.RunOutputs.write
-
-    def write_then_interrupt(self, tick):
-        calls["n"] += 1
-        if calls["n"] == 25:
-            raise KeyboardInterrupt
-        real_write(self, tick)
-
-    monkeypatch.setattr(out_files.RunOutputs, "write", write_then_interrupt)
-    assert main(["process", str(sequence), "--out", str(target), "--checkpoint-every", "10"]) == 130
-    monkeypatch.setattr(out_files.RunOutputs, "write", real_write)
+    argv = ["process", str(sequence), "--out", str(target), "--checkpoint-every", "10"]
+    assert interrupted_at(monkeypatch, 25, argv) == 130
     assert (
         main(["process", str(sequence), "--out", str(target), "--resume", "--params", "paper-exp1"])
         == 2
@@ -240,18 +238,8 @@ def test_resume_with_different_settings_is_refused_naming_them(
 def test_a_corrupt_checkpoint_is_reported_naming_the_file(corridor, tmp_path, monkeypatch, capsys):
     sequence, _, _ = corridor
     target = tmp_path / "out"
-    calls = {"n": 0}
-    real_write = out_files.RunOutputs.write
-
-    def write_then_interrupt(self, tick):
-        calls["n"] += 1
-        if calls["n"] == 25:
-            raise KeyboardInterrupt
-        real_write(self, tick)
-
-    monkeypatch.setattr(out_files.RunOutputs, "write", write_then_interrupt)
-    assert main(["process", str(sequence), "--out", str(target), "--checkpoint-every", "10"]) == 130
-    monkeypatch.setattr(out_files.RunOutputs, "write", real_write)
+    argv = ["process", str(sequence), "--out", str(target), "--checkpoint-every", "10"]
+    assert interrupted_at(monkeypatch, 25, argv) == 130
     (target / out_files.PARTIAL / "checkpoint.pkl").write_bytes(b"\x80\x04garbage")
     assert main(["process", str(sequence), "--out", str(target), "--resume"]) == 2
     assert "checkpoint.pkl" in capsys.readouterr().err
