@@ -14,7 +14,7 @@ import json
 import math
 import os
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
@@ -48,13 +48,11 @@ class SimulationResult:
         trajectory: (T, 10) float64, columns :data:`TRAJECTORY_COLUMNS` (SI units).
         summary: the metrics written to ``summary.json``.
         params: the resolved parameters.
-        layer_forces: (T, I, 2) newtons, the force of each layer at each output step.
     """
 
     trajectory: FloatArray
     summary: dict[str, Any]
     params: ImpedanceParams
-    layer_forces: FloatArray = field(default_factory=lambda: np.zeros((0, 0, 2)))
 
 
 def nominal_velocity(scene: Scene, position: FloatArray) -> FloatArray:
@@ -182,14 +180,11 @@ def simulate(
     n_outputs = math.floor(scene.duration / out_dt + 1e-9)
     period = control_period or h
     rows: list[list[float]] = []
-    layer_rows: list[FloatArray] = []
-    n_layers = len(params.layers)
 
     t = 0.0
     positions, velocities = source(t, (*body.position, body.theta))
     last_read = 0.0
     force = np.zeros(2)
-    layer_force = np.zeros((n_layers, 2))
     reached = False
     time_to_goal: float | None = None
 
@@ -210,7 +205,6 @@ def simulate(
                 c if math.isfinite(c) else float("nan"),
             ]
         )
-        layer_rows.append(layer_force.copy())
 
     record()
     step_index = 0
@@ -228,7 +222,6 @@ def simulate(
                 body.position, obstacle_now, v_nom, h, obstacle_velocities=velocities
             )
             force = result.force
-            layer_force = result.forces.per_layer
             body.step(result.velocity, h, v_nom)
             step_index += 1
             t = step_index * h
@@ -246,7 +239,6 @@ def simulate(
         trajectory=trajectory,
         summary=summary,
         params=params,
-        layer_forces=np.asarray(layer_rows, dtype=np.float64).reshape(-1, n_layers, 2),
     )
 
 
@@ -314,10 +306,7 @@ def compare_runs(
         for key in COMPARED
     }
     return SimulationResult(
-        trajectory=perceived.trajectory,
-        summary=summary,
-        params=perceived.params,
-        layer_forces=perceived.layer_forces,
+        trajectory=perceived.trajectory, summary=summary, params=perceived.params
     )
 
 
