@@ -51,6 +51,7 @@ import numpy as np
 
 from interfaces.errors import WallGuardError
 from wallguard import latency
+from wallguard.files import write_atomic
 from wallguard.loop import Tick
 
 PARTIAL = ".partial"
@@ -154,15 +155,6 @@ def _line(row: list[str]) -> str:
     return buffer.getvalue()
 
 
-def _atomic_bytes(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with tmp.open("wb") as handle:
-        handle.write(data)
-        handle.flush()
-        os.fsync(handle.fileno())
-    tmp.replace(path)
-
-
 @dataclass(frozen=True, slots=True)
 class Checkpoint:
     """The resumable state after ``frames`` frames (see the module docstring)."""
@@ -230,7 +222,7 @@ class RunOutputs:
 
     def _open_new(self) -> None:
         self.partial.mkdir(parents=True, exist_ok=True)
-        _atomic_bytes(
+        write_atomic(
             self.partial / "run.json", (json.dumps(self.identity, indent=2) + "\n").encode()
         )
         self._handles = {
@@ -334,7 +326,7 @@ class RunOutputs:
             sessions=self.sessions,
             rerun_sizes=rerun_sizes,
         )
-        _atomic_bytes(self.partial / "checkpoint.pkl", pickle.dumps(checkpoint))
+        write_atomic(self.partial / "checkpoint.pkl", pickle.dumps(checkpoint))
         self.checkpoint = checkpoint
 
     def loop_state(self) -> dict[str, Any] | None:
@@ -363,7 +355,7 @@ class RunOutputs:
         if rerun_target is not None:
             merge_rerun_parts(self.rerun_parts(), rerun_target, recording_id)
         summary = {"complete": True, **summary}
-        _atomic_bytes(
+        write_atomic(
             self.partial / SUMMARY, (json.dumps(summary, indent=2, allow_nan=True) + "\n").encode()
         )
         paths: dict[str, Path] = {}

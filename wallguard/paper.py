@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import csv
-import os
+import io
 from dataclasses import dataclass
 from pathlib import Path
 
 from avoidance import ImpedanceParams, resolve_params
 from datasets.scene import load_scene
 from interfaces.scene import Scene
+from wallguard.files import write_atomic
 from wallguard.sim import REST_SPEED, RobotKind, SimulationResult, simulate
 
 #: The paper's stop time of experiment 2, seconds (section 3.2, "around 9.4 [s]").
@@ -97,10 +98,9 @@ def sweep_robot_damping(values: list[float], out_csv: Path) -> list[dict[str, ob
             }
         )
     out_csv.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out_csv.with_name(f".{out_csv.name}.tmp{os.getpid()}")
-    with tmp.open("w", newline="", encoding="utf-8") as handle:
-        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    tmp.replace(out_csv)
+    text = io.StringIO(newline="")
+    writer = csv.DictWriter(text, fieldnames=list(rows[0]))
+    writer.writeheader()
+    writer.writerows(rows)
+    write_atomic(out_csv, text.getvalue())
     return rows

@@ -10,9 +10,8 @@ source is plugged in by the caller.
 from __future__ import annotations
 
 import csv
-import json
+import io
 import math
-import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +23,7 @@ import numpy.typing as npt
 from avoidance import ImpedanceController, ImpedanceParams
 from datasets.geometry import Clearance, nearest_point_xy
 from interfaces.scene import Scene
+from wallguard.files import write_atomic, write_json_atomic
 
 RobotKind = Literal["pointmass", "diffdrive"]
 FloatArray = npt.NDArray[np.float64]
@@ -310,12 +310,6 @@ def compare_runs(
     )
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
-
-
 def write_outputs(result: SimulationResult, out_dir: Path) -> dict[str, Path]:
     """Write ``trajectory.csv``, ``summary.json`` and ``params.json`` (each atomically)."""
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -324,15 +318,14 @@ def write_outputs(result: SimulationResult, out_dir: Path) -> dict[str, Path]:
         "summary": out_dir / "summary.json",
         "params": out_dir / "params.json",
     }
-    tmp = paths["trajectory"].with_name(f".trajectory.csv.tmp{os.getpid()}")
-    with tmp.open("w", newline="", encoding="utf-8") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(TRAJECTORY_COLUMNS)
-        for row in result.trajectory:
-            writer.writerow([f"{v:.6f}" if math.isfinite(v) else "nan" for v in row])
-    tmp.replace(paths["trajectory"])
-    _atomic_write_text(paths["summary"], json.dumps(result.summary, indent=2) + "\n")
-    _atomic_write_text(paths["params"], json.dumps(result.params.to_dict(), indent=2) + "\n")
+    text = io.StringIO(newline="")
+    writer = csv.writer(text)
+    writer.writerow(TRAJECTORY_COLUMNS)
+    for row in result.trajectory:
+        writer.writerow([f"{v:.6f}" if math.isfinite(v) else "nan" for v in row])
+    write_atomic(paths["trajectory"], text.getvalue())
+    write_json_atomic(paths["summary"], result.summary)
+    write_json_atomic(paths["params"], result.params.to_dict())
     return paths
 
 

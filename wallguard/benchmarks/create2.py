@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import math
 import platform
 import sys
@@ -27,6 +26,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from wallguard.files import write_json_atomic
 
 
 def register(targets: Any) -> None:
@@ -290,8 +291,6 @@ def run(args: argparse.Namespace) -> int:
             print(f"                              {_fmt(squares['odometry_vs_truth_deg'], 'deg')}")
             print(f"  duration                    {_fmt(squares['duration_s'], 's')}")
     if args.json is not None:
-        tmp = args.json.with_name(args.json.name + ".tmp")
-        tmp.write_text(json.dumps(figures, indent=2) + "\n", encoding="utf-8")
-        tmp.replace(args.json)
+        write_json_atomic(args.json, figures)
         print(f"wrote {args.json}")
     return 0

@@ -13,7 +13,6 @@ A benchmark, never a timed test: the machine is shared, so expect some spread.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import tempfile
@@ -22,6 +21,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from wallguard.files import write_json_atomic
 
 
 def register(targets: Any) -> None:
@@ -163,9 +164,7 @@ def run(args: argparse.Namespace) -> int:
         f"(mean PNG {png_bytes / 1024:.0f} KiB)"
     )
     if args.json is not None:
-        tmp_json = args.json.with_name(args.json.name + ".tmp")
-        tmp_json.write_text(json.dumps(figures, indent=2) + "\n", encoding="utf-8")
-        tmp_json.replace(args.json)
+        write_json_atomic(args.json, figures)
     return 0
 
 

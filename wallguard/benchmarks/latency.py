@@ -19,7 +19,6 @@ Writes a histogram PNG (``--png``, default ``latency_histogram.png``) and, with
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import platform
@@ -29,6 +28,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from wallguard.files import write_json_atomic
 
 DEFAULT_RESOLUTIONS = ("320x240", "640x480", "1280x720")
 
@@ -283,7 +284,7 @@ def run(args: argparse.Namespace) -> int:
             "resolutions": {k: _strip_samples(v) for k, v in results.items()},
         }
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(out, indent=2) + "\n", encoding="utf-8")
+        write_json_atomic(args.json, out)
     return 0
 
 

@@ -21,7 +21,6 @@ shared, so expect spread and compare the ratio.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import platform
@@ -32,6 +31,8 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+
+from wallguard.files import write_json_atomic
 
 #: (width, height, focal length px): one horizontal field of view (62 degrees).
 RESOLUTIONS: tuple[tuple[int, int, float], ...] = (
@@ -403,8 +404,6 @@ def run(args: argparse.Namespace) -> int:
     ref = main["open3d_reference"]["stages_p50_ms"]
     print("open3d, stage medians (ms): " + ", ".join(f"{k} {v:.2f}" for k, v in ref.items()))
     if args.json is not None:
-        tmp = args.json.with_name(f".{args.json.name}.tmp{os.getpid()}")
-        tmp.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
-        tmp.replace(args.json)
+        write_json_atomic(args.json, doc)
         print(f"wrote {args.json}")
     return 0

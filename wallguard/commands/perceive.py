@@ -14,10 +14,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 from typing import Any
+
+from wallguard.files import write_atomic
 
 
 def register(sub: Any) -> None:
@@ -102,23 +103,13 @@ def perceive_file(
     }
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-
-
 def run(args: argparse.Namespace) -> int:
     doc = perceive_file(args.input, args.sensor, args.params, args.cloud_frame)
     text = json.dumps(doc, indent=2) + "\n"
     if args.json_out is None:
         sys.stdout.write(text)
         return 0
-    _write_atomic(args.json_out, text)
+    write_atomic(args.json_out, text)
     obstacles = doc["obstacles"]
     print(
         f"{args.input}: {len(obstacles)} obstacle(s), floor {doc['ground_status']}, "
