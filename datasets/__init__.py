@@ -1,6 +1,6 @@
 """Scenes and recordings: where WallGuard's frames come from.
 
-* :func:`open_source` (``datasets.sources``) is the one entry point for reading: a TUM
+* :func:`open_source` (``datasets.factory``) is the one entry point for reading: a TUM
   sequence folder, a depth image or folder of them, a RealSense ``.bag``/``.db3``, a
   ROS 1 or ROS 2 bag, or a scene rendered on the fly; it returns a context manager that
   iterates timestamped frames (``interfaces.frames``), each with its sensor description.
@@ -25,11 +25,11 @@ from datasets.errors import (
     SensorPresetError,
     TopicNotFoundError,
 )
+from datasets.factory import describe, open_source
+from datasets.reader import FrameSource, Skip
 from datasets.render import LABEL_FLOOR, LABEL_NONE, LABEL_OBSTACLE0, SceneRenderer
 from datasets.scene import load_scene, scene_from_dict, scene_to_dict, shipped_scene
 from datasets.sensor_models import DepthNoise, ScanNoise, SensorPreset, load_preset, preset_names
-from datasets.source import FrameSource, Skip
-from datasets.sources import describe, open_source
 from datasets.synthetic import RenderedSource, render_frames, write_sequence
 from datasets.truth import FrameTruth, GroundTruth, ObstacleTruth
 from datasets.tum import SequenceWriter, TumSequence

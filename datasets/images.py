@@ -29,7 +29,7 @@ import numpy as np
 import numpy.typing as npt
 
 from datasets.errors import RecordingError
-from datasets.source import FrameSource, log
+from datasets.reader import FrameSource, log
 from datasets.tum import TUM_DEPTH_SCALE, read_depth_png
 from interfaces.frames import DepthFrame, Frame
 from interfaces.sensor import Intrinsics, SensorDescription, SensorFileError

@@ -23,7 +23,7 @@ import numpy as np
 import numpy.typing as npt
 
 from datasets.errors import RecordingError
-from datasets.source import FrameSource
+from datasets.reader import FrameSource
 from interfaces.frames import DepthFrame, Frame
 from interfaces.sensor import Intrinsics, Mount, SensorDescription
 

@@ -33,7 +33,7 @@ import numpy as np
 import numpy.typing as npt
 
 from datasets.errors import RecordingError, TopicNotFoundError
-from datasets.source import FrameSource, log
+from datasets.reader import FrameSource, log
 from interfaces.frames import CloudFrame, DepthFrame, Frame, ScanFrame
 from interfaces.sensor import (
     OPTICAL2BODY,

@@ -18,9 +18,9 @@ from typing import Any
 import numpy as np
 
 from datasets.errors import RenderError
+from datasets.reader import FrameSource
 from datasets.render import DepthRender, ScanRender, SceneRenderer
 from datasets.sensor_models import DepthNoise, ScanNoise, SensorPreset, noise_to_dict
-from datasets.source import FrameSource
 from datasets.truth import FrameTruth, GroundTruth
 from datasets.tum import SequenceWriter
 from interfaces.frames import DepthFrame, Frame, ScanFrame

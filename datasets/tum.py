@@ -36,7 +36,7 @@ import numpy as np
 import numpy.typing as npt
 
 from datasets.errors import DatasetError, RecordingError
-from datasets.source import FrameSource
+from datasets.reader import FrameSource
 from datasets.truth import FrameTruth
 from interfaces.frames import DepthFrame, Frame, ScanFrame
 from interfaces.sensor import Intrinsics, SensorDescription, SensorFileError

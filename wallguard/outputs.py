@@ -30,7 +30,7 @@ only) this frame's clusters before tracking, in the same form as ``Obstacle.to_j
 nominal and corrected velocities (world, m/s), the force F_o (world, N), the wheel
 speeds written (m/s), whether the speed limit cut in, and the loop state.
 
-``latency.csv``: :data:`wallguard.latency.CSV_COLUMNS`.
+``latency.csv``: :data:`wallguard.runtime.stamps.CSV_COLUMNS`.
 """
 
 from __future__ import annotations
@@ -50,9 +50,9 @@ from typing import Any
 import numpy as np
 
 from interfaces.errors import WallGuardError
-from wallguard import latency
 from wallguard.files import write_atomic
-from wallguard.loop import Tick
+from wallguard.runtime import stamps as latency
+from wallguard.runtime.loop import Tick
 
 PARTIAL = ".partial"
 FILES = ("obstacles.jsonl", "commands.csv", "latency.csv")

@@ -39,7 +39,7 @@ from avoidance import ImpedanceParams
 from interfaces.frames import DepthFrame
 from interfaces.scene import BoxObstacle, CircleObstacle, MeshObstacle, PointObstacle, Scene
 from interfaces.sensor import SensorDescription
-from wallguard.loop import Tick
+from wallguard.runtime.loop import Tick
 
 APPLICATION_ID = "wallguard"
 

@@ -1,4 +1,4 @@
-"""Per-frame latency stamps and their percentiles (wallguard.latency)."""
+"""Per-frame latency stamps and their percentiles (wallguard.runtime.stamps)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from interfaces.errors import ValidationError
 from perception.pipeline import STAGES as PIPELINE_STAGES
-from wallguard import latency
+from wallguard.runtime import stamps as latency
 
 
 def _times(frame: int = 0, timings: dict[str, float] | None = None) -> latency.FrameTimes:

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import json
 
-from wallguard import latency
 from wallguard.cli import main
+from wallguard.runtime import stamps as latency
 
 
 def test_the_latency_benchmark_writes_percentiles_for_ours_and_open3d_and_a_histogram(tmp_path):

@@ -12,8 +12,8 @@ from avoidance import resolve_params
 from datasets.geometry import Clearance, nearest_point_xy
 from datasets.scene import load_scene
 from perception.params import PerceptionParams
-from wallguard.perceived import depth_obstacle_source
-from wallguard.session import simulate_perceived
+from wallguard.runtime.perceivers import depth_obstacle_source
+from wallguard.runtime.session import simulate_perceived
 from wallguard.sim import simulate
 
 #: Perception's compiled passes on one thread: on a shared 2-core machine parallel bands

@@ -15,10 +15,10 @@ from pathlib import Path
 from avoidance import resolve_params
 from interfaces.scene import CircleObstacle, RobotSpec, Scene
 from perception.params import PerceptionParams
-from wallguard.loop import LoopParams
-from wallguard.robots import emulator_drive_log, first_stop_after
-from wallguard.session import RobotSpec as RobotChoice
-from wallguard.session import SensorSpec, Session, SessionOptions
+from wallguard.runtime.loop import LoopParams
+from wallguard.runtime.robot_backends import emulator_drive_log, first_stop_after
+from wallguard.runtime.session import RobotBackendSpec as RobotChoice
+from wallguard.runtime.session import SensorSpec, Session, SessionOptions
 
 REPO = Path(__file__).resolve().parents[2]
 

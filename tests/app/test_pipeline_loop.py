@@ -14,13 +14,20 @@ from interfaces.errors import ValidationError
 from interfaces.scene import CircleObstacle, PointObstacle, RobotSpec, Scene
 from perception.params import PerceptionParams
 from robot.diffdrive import DiffDriveParams
-from wallguard.loop import Loop, LoopParams, VirtualClock, base_to_world, run_live, world_to_base
-from wallguard.operator import ConstantOperator
-from wallguard.perceived import OraclePerceiver, PipelinePerceiver, relative_motion
-from wallguard.robots import SimRobot
-from wallguard.session import RobotSpec as RobotChoice
-from wallguard.session import SensorSpec, SessionError
-from wallguard.sources import SceneCamera, SyntheticSource, TickFrames
+from wallguard.runtime.frame_sources import SceneCamera, SyntheticSource, TickFrames
+from wallguard.runtime.loop import (
+    Loop,
+    LoopParams,
+    VirtualClock,
+    base_to_world,
+    run_live,
+    world_to_base,
+)
+from wallguard.runtime.operators import ConstantOperator
+from wallguard.runtime.perceivers import OraclePerceiver, PipelinePerceiver, relative_motion
+from wallguard.runtime.robot_backends import SimRobot
+from wallguard.runtime.session import RobotBackendSpec as RobotChoice
+from wallguard.runtime.session import SensorSpec, SessionError
 
 finite = st.floats(min_value=-50, max_value=50, allow_nan=False)
 angle = st.floats(min_value=-math.pi, max_value=math.pi, allow_nan=False)
@@ -179,7 +186,7 @@ def test_obstacles_out_of_view_are_flagged_as_remembered_in_what_the_loop_sees()
     """A pillar the robot drives past leaves the forward camera's view; the loop still gets
     it, flagged as remembered, and ``obstacles.jsonl`` says so."""
     from datasets.scene import scene_from_dict
-    from wallguard.perceived import depth_obstacle_source
+    from wallguard.runtime.perceivers import depth_obstacle_source
 
     scene = scene_from_dict(
         {
@@ -201,9 +208,9 @@ def test_obstacles_out_of_view_are_flagged_as_remembered_in_what_the_loop_sees()
     # the obstacles.jsonl line of such a frame carries the flag
     import numpy as np
 
-    from wallguard.latency import FrameTimes
-    from wallguard.loop import Tick
     from wallguard.outputs import obstacle_record
+    from wallguard.runtime.loop import Tick
+    from wallguard.runtime.stamps import FrameTimes
 
     n = len(perceived.obstacles)
     tick = Tick(

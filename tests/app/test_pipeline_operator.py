@@ -12,7 +12,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from interfaces.errors import ValidationError
-from wallguard.operator import (
+from wallguard.runtime.operators import (
     ConstantOperator,
     GoalOperator,
     Intent,

@@ -17,8 +17,8 @@ from interfaces.state import RobotState
 from wallguard import outputs as out_files
 from wallguard import rerun_log
 from wallguard.cli import main
-from wallguard.loop import base_to_world
-from wallguard.sources import scaled_sensor
+from wallguard.runtime.frame_sources import scaled_sensor
+from wallguard.runtime.loop import base_to_world
 
 #: A corridor 1.8 m wide with a crate in it, 0.4 m square, slightly off the centre line.
 CORRIDOR = Scene(

@@ -12,8 +12,7 @@ import pytest
 from datasets.scene import load_scene
 from interfaces.frames import CloudFrame
 from interfaces.sensor import Intrinsics, Mount, SensorDescription
-from wallguard.loop import VirtualClock
-from wallguard.sources import (
+from wallguard.runtime.frame_sources import (
     RealSenseSource,
     ReplaySource,
     SceneCamera,
@@ -22,6 +21,7 @@ from wallguard.sources import (
     TickFrames,
     scaled_sensor,
 )
+from wallguard.runtime.loop import VirtualClock
 
 REAL = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "real"
 

@@ -11,11 +11,11 @@ from avoidance import resolve_params
 from datasets.scene import load_scene
 from robot.diffdrive import DiffDriveParams
 from wallguard import rerun_log
-from wallguard.loop import Loop, LoopParams, VirtualClock, run_live
-from wallguard.operator import scene_operator
-from wallguard.perceived import OraclePerceiver
-from wallguard.robots import SimRobot
-from wallguard.sources import SyntheticSource, TickFrames
+from wallguard.runtime.frame_sources import SyntheticSource, TickFrames
+from wallguard.runtime.loop import Loop, LoopParams, VirtualClock, run_live
+from wallguard.runtime.operators import scene_operator
+from wallguard.runtime.perceivers import OraclePerceiver
+from wallguard.runtime.robot_backends import SimRobot
 
 
 @pytest.fixture(scope="module")

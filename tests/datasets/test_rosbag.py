@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 from rosbags.typesys import Stores, get_typestore
 
 from datasets.errors import RecordingError, TopicNotFoundError
+from datasets.factory import describe
 from datasets.render import SceneRenderer
 from datasets.rosbag import (
     RosbagSource,
@@ -22,7 +23,6 @@ from datasets.rosbag import (
     frame_to_base,
     launch_transforms,
 )
-from datasets.sources import describe
 from interfaces.sensor import Intrinsics, Mount, ScanGeometry, SensorDescription
 from interfaces.state import RobotState
 

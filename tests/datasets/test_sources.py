@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from datasets.errors import RecordingError
+from datasets.factory import describe, open_source
 from datasets.images import ImageSource
 from datasets.realsense import RealSenseBag, record_depth
 from datasets.rosbag import RosbagSource
 from datasets.sensor_models import load_preset
-from datasets.sources import describe, open_source
 from datasets.synthetic import RenderedSource, write_sequence
 from datasets.trajectory import stationary_trajectory
 from datasets.tum import TumSequence

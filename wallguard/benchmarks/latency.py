@@ -3,9 +3,9 @@ resolution, with Open3D's reference pipeline in the same run.
 
 For each resolution (320x240, 640x480, 1280x720 by default) depth frames are rendered
 beforehand (the perception benchmark's room, ``wallguard.benchmarks.perception``; or with
-``--scene`` a drive through a scene by ``wallguard.sources.SceneCamera``), then fed
+``--scene`` a drive through a scene by ``wallguard.runtime.frame_sources.SceneCamera``), then fed
 through the loop
-(``wallguard.loop.Loop``: perception -> impedance model -> tracker -> a simulated robot),
+(``wallguard.runtime.loop.Loop``: perception -> impedance model -> tracker -> a simulated robot),
 each frame stamped as it arrives. Reported: p50, p95, p99 and max, in milliseconds, of
 ``perception_to_force`` (arrival -> force) and of every stage. The Open3D reference
 (``wallguard.benchmarks.perception``: ``create_from_depth_image``, ``voxel_down_sample``,
@@ -106,7 +106,7 @@ def scene_frames(
     scene: Any, camera: str, width: int, height: int, n: int, seed: int = 0
 ) -> list[Any]:
     """``n`` noisy depth frames of ``scene`` along its start heading at 0.3 m/s, 30 fps."""
-    from wallguard.sources import SceneCamera
+    from wallguard.runtime.frame_sources import SceneCamera
 
     cam = SceneCamera(scene, camera, width=width, height=height, noise=True, seed=seed)
     r = scene.robot
@@ -122,11 +122,11 @@ def scene_frames(
 def time_loop(frames: list[Any], params: Any, warmup: int, threads: int = 1) -> dict[str, Any]:
     """Run the frames through the loop; the latency percentiles of the timed frames."""
     from perception.params import PerceptionParams
-    from wallguard import latency
-    from wallguard.loop import Loop, LoopParams
-    from wallguard.operator import ConstantOperator
-    from wallguard.perceived import PipelinePerceiver
-    from wallguard.robots import RecordedRobot
+    from wallguard.runtime import stamps as latency
+    from wallguard.runtime.loop import Loop, LoopParams
+    from wallguard.runtime.operators import ConstantOperator
+    from wallguard.runtime.perceivers import PipelinePerceiver
+    from wallguard.runtime.robot_backends import RecordedRobot
 
     sensor = frames[0].sensor
     perceiver = PipelinePerceiver.for_sensor(sensor, PerceptionParams(threads=threads))
@@ -157,8 +157,8 @@ def time_reference(frames: list[Any], params: Any, warmup: int) -> dict[str, Any
     """Open3D's reference pipeline (``wallguard.benchmarks.perception.Open3DReference``) on
     the same frames, then the same model step: its perception-to-force."""
     from avoidance import ImpedanceController
-    from wallguard import latency
     from wallguard.benchmarks.perception import Open3DReference
+    from wallguard.runtime import stamps as latency
 
     reference = Open3DReference(frames[0].sensor)
     controller = ImpedanceController(params, speed_limit=0.5)
@@ -299,7 +299,7 @@ def _strip_samples(entry: dict[str, Any]) -> dict[str, Any]:
 
 
 def _print_table(results: dict[str, Any]) -> None:
-    from wallguard import latency
+    from wallguard.runtime import stamps as latency
 
     rows = ["perception_to_force", *latency.STAGES, "force", "command"]
     for name, entry in results.items():

@@ -3,7 +3,7 @@
     wallguard live --sensor synthetic:corridor_doorway --robot emulator --rerun run.rrd
     wallguard live --sensor realsense --robot create2:/dev/ttyUSB0 --nominal keys
 
-The loop (``wallguard.loop``) reads a frame, perceives its obstacles, corrects the
+The loop (``wallguard.runtime.loop``) reads a frame, perceives its obstacles, corrects the
 operator's nominal velocity with the impedance model, and writes wheel speeds to the
 robot. A sensor that delivers no frame within ``--stall-timeout`` stops the robot; so does
 a lost serial port (the driver stops it on reconnect), a bump or a cliff; Ctrl-C stops it
@@ -23,8 +23,8 @@ from typing import Any
 def register(sub: Any) -> None:
     from wallguard.commands.process import _set_help
     from wallguard.commands.sim import add_model_arguments
-    from wallguard.operator import SPEC_HELP
-    from wallguard.session import ROBOT_HELP, SENSOR_HELP
+    from wallguard.runtime.operators import SPEC_HELP
+    from wallguard.runtime.session import ROBOT_HELP, SENSOR_HELP
 
     parser = sub.add_parser(
         "live",
@@ -135,7 +135,7 @@ def register(sub: Any) -> None:
 
 
 def _check_args(args: argparse.Namespace) -> None:
-    from wallguard.session import SessionError
+    from wallguard.runtime.session import SessionError
 
     checks = [
         ("--width", args.width, args.width > 0),
@@ -168,9 +168,9 @@ def _check_args(args: argparse.Namespace) -> None:
 def run(args: argparse.Namespace) -> int:
     from wallguard import rerun_log
     from wallguard.commands.sim import resolve_model
-    from wallguard.loop import LoopParams
-    from wallguard.session import (
-        RobotSpec,
+    from wallguard.runtime.loop import LoopParams
+    from wallguard.runtime.session import (
+        RobotBackendSpec,
         SensorSpec,
         Session,
         SessionError,
@@ -180,7 +180,7 @@ def run(args: argparse.Namespace) -> int:
 
     _check_args(args)
     sensor = SensorSpec.parse(args.sensor)
-    robot = RobotSpec.parse(args.robot)
+    robot = RobotBackendSpec.parse(args.robot)
     scene = None
     if sensor.kind == "synthetic":
         from datasets.scene import load_scene
@@ -293,7 +293,7 @@ def run(args: argparse.Namespace) -> int:
     final_mode = None
     safety: dict[str, Any] = {}
     if session.emulator is not None:
-        from wallguard.robots import emulator_drive_log, first_stop_after
+        from wallguard.runtime.robot_backends import emulator_drive_log, first_stop_after
 
         final_mode = session.emulator.mode.name
         log = emulator_drive_log(session.emulator)

@@ -42,7 +42,7 @@ def _positive_int(text: str) -> int:
 
 def register(sub: Any) -> None:
     from wallguard.commands.sim import add_model_arguments
-    from wallguard.operator import SPEC_HELP
+    from wallguard.runtime.operators import SPEC_HELP
 
     parser = sub.add_parser(
         "process",
@@ -132,7 +132,7 @@ def _set_help(parser: argparse.ArgumentParser, option: str, text: str) -> None:
 
 def open_recording(args: argparse.Namespace) -> Any:
     """The ``datasets`` reader for SOURCE (with --sensor, --topic and --skip-bad)."""
-    from datasets.sources import open_source
+    from datasets.factory import open_source
     from interfaces.sensor import SensorDescription
     from wallguard.outputs import OutputError
 
@@ -181,11 +181,11 @@ def run(args: argparse.Namespace) -> int:
 
     from wallguard import rerun_log
     from wallguard.commands.sim import resolve_model
-    from wallguard.loop import Loop, LoopParams
-    from wallguard.operator import operator_from_spec
     from wallguard.outputs import PARTIAL, OutputError, RunOutputs, summarise_files
-    from wallguard.perceived import MultiSensorPerceiver, PipelinePerceiver, TruthPerceiver
-    from wallguard.robots import RecordedRobot, RecordedVelocityOperator
+    from wallguard.runtime.loop import Loop, LoopParams
+    from wallguard.runtime.operators import operator_from_spec
+    from wallguard.runtime.perceivers import MultiSensorPerceiver, PipelinePerceiver, TruthPerceiver
+    from wallguard.runtime.robot_backends import RecordedRobot, RecordedVelocityOperator
 
     if args.limit is not None and args.limit <= 0:
         message = f"--limit must be a positive number of frames, got {args.limit!r}"

@@ -98,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
     oracle = simulate(scene, params, robot=args.robot)
     result = oracle
     if args.perception == "depth":
-        from wallguard.perceived import depth_obstacle_source
+        from wallguard.runtime.perceivers import depth_obstacle_source
 
         width, height = _resolution(args.resolution)
         source = depth_obstacle_source(

@@ -2,8 +2,8 @@
 
 ``--sensor realsense[:SERIAL|:FILE.bag] | bag:FILE | seq:DIR | synthetic:SCENE`` and
 ``--robot create2:PORT | emulator | sim`` become a frame source, a robot back-end, a
-perceiver and an operator around one :class:`wallguard.loop.Loop`. The same assembly on
-a :class:`~wallguard.loop.VirtualClock` is a closed-loop simulation with perception in
+perceiver and an operator around one :class:`wallguard.runtime.loop.Loop`. The same assembly on
+a :class:`~wallguard.runtime.loop.VirtualClock` is a closed-loop simulation with perception in
 the loop (:func:`simulate_perceived`).
 """
 
@@ -20,11 +20,7 @@ from interfaces.errors import WallGuardError
 from interfaces.scene import Scene
 from interfaces.sensor import SensorDescription
 from robot.diffdrive import DiffDriveParams
-from wallguard.loop import Clock, Loop, LoopParams, RunReport, Sink, Tick, VirtualClock, run_live
-from wallguard.operator import Operator, operator_from_spec
-from wallguard.perceived import MultiSensorPerceiver, OraclePerceiver, PipelinePerceiver
-from wallguard.robots import SimRobot, create2_on_port, emulated_create2
-from wallguard.sources import (
+from wallguard.runtime.frame_sources import (
     RealSenseSource,
     ReplaySource,
     SceneCamera,
@@ -32,6 +28,19 @@ from wallguard.sources import (
     SyntheticSource,
     TickFrames,
 )
+from wallguard.runtime.loop import (
+    Clock,
+    Loop,
+    LoopParams,
+    RunReport,
+    Sink,
+    Tick,
+    VirtualClock,
+    run_live,
+)
+from wallguard.runtime.operators import Operator, operator_from_spec
+from wallguard.runtime.perceivers import MultiSensorPerceiver, OraclePerceiver, PipelinePerceiver
+from wallguard.runtime.robot_backends import SimRobot, create2_on_port, emulated_create2
 
 Pose = tuple[float, float, float]
 PerceptionMode = Literal["depth", "oracle"]
@@ -68,14 +77,14 @@ class SensorSpec:
 
 
 @dataclass(frozen=True, slots=True)
-class RobotSpec:
+class RobotBackendSpec:
     """A parsed ``--robot``: ``kind`` in create2 / emulator / sim, and the port."""
 
     kind: Literal["create2", "emulator", "sim"]
     port: str = ""
 
     @classmethod
-    def parse(cls, text: str) -> RobotSpec:
+    def parse(cls, text: str) -> RobotBackendSpec:
         kind, _, argument = text.partition(":")
         kind = kind.strip().lower()
         if kind == "create2":
@@ -142,7 +151,7 @@ class Session:
     def __init__(
         self,
         sensor: SensorSpec,
-        robot: RobotSpec,
+        robot: RobotBackendSpec,
         options: SessionOptions,
         *,
         scene: Scene | None = None,
@@ -161,7 +170,7 @@ class Session:
         if options.virtual_time and sensor.kind != "synthetic":
             message = "virtual time needs --sensor synthetic:SCENE"
             raise SessionError(message)
-        from wallguard.loop import RealClock
+        from wallguard.runtime.loop import RealClock
 
         self.clock: Clock = (
             clock
@@ -275,7 +284,7 @@ class Session:
                 )
             return rs_source, rs_source.sensor
         # bag:FILE / seq:DIR through the datasets readers, at the recording's pace
-        from datasets.sources import open_source
+        from datasets.factory import open_source
 
         path = Path(spec.argument)
         if not path.exists():
@@ -422,7 +431,7 @@ def simulate_perceived(
     """The scene on a virtual clock with the camera rendered at the simulated robot's pose
     and perception in the loop (or the exact obstacles), a differential-drive robot
     tracking the corrected velocity (eqs. 11-13); stops at the goal."""
-    from wallguard.loop import LoopParams
+    from wallguard.runtime.loop import LoopParams
 
     options = SessionOptions(
         params=params,
@@ -442,7 +451,7 @@ def simulate_perceived(
     )
     ticks: list[Tick] = []
     with Session(
-        SensorSpec("synthetic", scene.name or "scene"), RobotSpec("sim"), options, scene=scene
+        SensorSpec("synthetic", scene.name or "scene"), RobotBackendSpec("sim"), options, scene=scene
     ) as session:
         report = session.run(scene.duration if duration is None else duration, on_tick=ticks.append)
     return ClosedLoopResult(ticks, report, closed_loop_summary(scene, ticks, report))
@@ -452,7 +461,7 @@ __all__ = [
     "ROBOT_HELP",
     "SENSOR_HELP",
     "ClosedLoopResult",
-    "RobotSpec",
+    "RobotBackendSpec",
     "SensorSpec",
     "Session",
     "SessionError",

@@ -18,7 +18,7 @@ Every reader is a context manager and an iterator of timestamped
 :class:`~interfaces.frames.DepthFrame`, :class:`~interfaces.frames.CloudFrame` or
 :class:`~interfaces.frames.ScanFrame`, each carrying its sensor description::
 
-    from datasets.sources import open_source
+    from datasets.factory import open_source
 
     with open_source("rgbd_dataset_freiburg1_xyz", skip_bad=True) as frames:
         for frame in frames:
@@ -33,8 +33,8 @@ from pathlib import Path
 
 from datasets.errors import RecordingError
 from datasets.images import IMAGE_SUFFIXES, ImageSource
+from datasets.reader import FrameSource
 from datasets.sensor_models import DepthNoise, ScanNoise, SensorPreset, load_preset
-from datasets.source import FrameSource
 from interfaces.sensor import Mount, SensorDescription
 
 _BAG_SUFFIXES = (".bag", ".db3", ".mcap")

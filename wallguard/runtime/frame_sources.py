@@ -1,6 +1,6 @@
 """Frame sources of the loop.
 
-Live sources (:class:`wallguard.loop.LiveSource`: ``next_frame(timeout)`` waits at most
+Live sources (:class:`wallguard.runtime.loop.LiveSource`: ``next_frame(timeout)`` waits at most
 ``timeout`` seconds of the run's clock and returns ``(frame, arrival)`` or None):
 
 * :class:`SyntheticSource`: a scene rendered at the robot's pose at a fixed frame rate
@@ -34,7 +34,7 @@ from interfaces.errors import WallGuardError
 from interfaces.frames import CloudFrame, DepthFrame, Frame
 from interfaces.scene import Scene
 from interfaces.sensor import Intrinsics, SensorDescription
-from wallguard.loop import Clock
+from wallguard.runtime.loop import Clock
 
 Pose = tuple[float, float, float]
 
@@ -244,7 +244,7 @@ class SyntheticSource:
 class ReplaySource:
     """A finite recording released at its own pace (``speed`` times real time).
 
-    Frames are read one ahead from ``frames`` (typically ``datasets.sources.open_source``)
+    Frames are read one ahead from ``frames`` (typically ``datasets.factory.open_source``)
     and released when the run's clock reaches their time stamp; ``exhausted`` turns true
     after the last one.
     """

@@ -14,7 +14,7 @@ obstacles (robot base frame), moves them into the non-rotating odometry frame th
 works in, asks the operator for the nominal velocity, steps the impedance model by the
 time since the previous frame, turns the corrected velocity into wheel speeds with the
 paper's tracker (eqs. 11-13), writes them to the robot, and stamps every stage
-(:class:`~wallguard.latency.FrameTimes`). Sinks (file writers, the rerun logger) receive
+(:class:`~wallguard.runtime.stamps.FrameTimes`). Sinks (file writers, the rerun logger) receive
 each :class:`Tick`.
 
 :func:`run_live` drives the loop in (real or virtual) time with the safety stops;
@@ -37,8 +37,8 @@ from interfaces.errors import ValidationError, WallGuardError
 from interfaces.frames import Frame
 from interfaces.obstacle import Obstacle
 from robot.tracker import Tracker, TrackerParams
-from wallguard.latency import FrameTimes
-from wallguard.operator import Operator
+from wallguard.runtime.operators import Operator
+from wallguard.runtime.stamps import FrameTimes
 
 FloatArray = npt.NDArray[np.float64]
 Pose = tuple[float, float, float]
@@ -78,7 +78,7 @@ class Perceived:
     Attributes:
         obstacles: tracked obstacles, robot base frame (``Obstacle.nearest`` is X_o).
         velocities_world: (P, 2) m/s, the obstacles' velocities in the odometry frame.
-        timings: seconds per perception stage (keys of :data:`wallguard.latency.STAGES`).
+        timings: seconds per perception stage (keys of :data:`wallguard.runtime.stamps.STAGES`).
         raw: the perceiver's own result (``perception.PerceptionResult``), or None.
         remembered: ids of the obstacles reported from perception's memory (out of the
             sensor's view now, seen within ``memory_s``).

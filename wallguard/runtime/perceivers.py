@@ -31,7 +31,7 @@ from interfaces.frames import Frame
 from interfaces.obstacle import Obstacle
 from interfaces.scene import BoxObstacle, CircleObstacle, MeshObstacle, PointObstacle, Scene
 from interfaces.sensor import SensorDescription
-from wallguard.loop import Perceived, base_to_world, rotate_to_world, world_to_base
+from wallguard.runtime.loop import Perceived, base_to_world, rotate_to_world, world_to_base
 
 FloatArray = npt.NDArray[np.float64]
 Pose = tuple[float, float, float]
@@ -309,7 +309,7 @@ class TruthPerceiver:
         return bool(np.any(patch == LABEL_OBSTACLE0 + truth.obstacle.id))
 
     def perceive(self, frame: Frame, pose: Pose) -> Perceived:
-        from wallguard.loop import LoopError
+        from wallguard.runtime.loop import LoopError
 
         truth = frame.meta.get("truth")
         if truth is None:
@@ -401,7 +401,7 @@ def depth_obstacle_source(
         width, height: render at this resolution (intrinsics scaled), e.g. 320 x 240.
         noise: apply the preset's noise model (seeded by ``seed``).
     """
-    from wallguard.sources import SceneCamera
+    from wallguard.runtime.frame_sources import SceneCamera
 
     renderer = SceneCamera(scene, sensor, width=width, height=height, noise=noise, seed=seed)
     perceiver = PipelinePerceiver.for_sensor(renderer.sensor, perception_params)

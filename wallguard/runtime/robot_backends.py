@@ -8,7 +8,7 @@
 * :class:`Create2Robot`: the iRobot Create 2 through ``robot.Create2Driver`` on a serial
   port, or on the emulator's pseudo-terminal (:func:`emulated_create2`).
 
-Each implements :class:`wallguard.loop.RobotBackend`; ``true_pose`` is where the robot
+Each implements :class:`wallguard.runtime.loop.RobotBackend`; ``true_pose`` is where the robot
 really is (what a renderer draws from): the simulated pose, the emulator's ground
 truth, or the odometry for a real robot.
 """
@@ -29,7 +29,7 @@ import numpy.typing as npt
 from interfaces.frames import Frame
 from interfaces.scene import Scene
 from robot.diffdrive import DiffDriveParams, DiffDriveRobot, wrap_angle
-from wallguard.loop import RobotLinkError, RobotSafetyStop
+from wallguard.runtime.loop import RobotLinkError, RobotSafetyStop
 
 Pose = tuple[float, float, float]
 

@@ -1,0 +1,1 @@
+"""The safety layer after the impedance model (see ``contract`` for its interface)."""

@@ -1,0 +1,81 @@
+"""What the safety layer receives and returns each command period (the loop's contract).
+
+The loop calls ``SafetyLayer.step(SafetyRequest) -> SafetyDecision`` once per frame, after
+the impedance model (eqs. 7-10) and before the tracker (eqs. 11-13). Every vector is in
+the odometry (world) frame the model works in, SI units.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+Pose = tuple[float, float, float]
+
+
+def _empty_points() -> FloatArray:
+    return np.zeros((0, 2), dtype=np.float64)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class SafetyRequest:
+    """One command period's inputs.
+
+    Attributes:
+        dt: seconds since the previous command.
+        pose: (x, y, theta) odometry pose, metres and radians.
+        operator_velocity: (2,) m/s, the operator's command X'_e, already clipped to the
+            profile's speed limit.
+        model_velocity: (2,) m/s, the impedance-corrected velocity X'_v.
+        obstacles_world: (P, 2) metres, nearest points of the obstacles perception reports
+            (confirmed tracks, remembered obstacles and drop-off edges).
+        hazards_world: (H, 2) metres, detections of this frame that are not confirmed
+            tracks yet but passed perception's noise gate: they act on braking only.
+        latency: seconds the reaction takes: the frame's age when the command is written
+            plus one command period.
+        seen_sectors: (S, 2) radians, robot base frame: angular intervals [start, end]
+            (counter-clockwise) that the sensors see now; None = unknown (treated as the
+            forward camera's field of view given by the profile).
+    """
+
+    dt: float
+    pose: Pose
+    operator_velocity: FloatArray
+    model_velocity: FloatArray
+    obstacles_world: FloatArray = field(default_factory=_empty_points)
+    hazards_world: FloatArray = field(default_factory=_empty_points)
+    latency: float = 0.0
+    seen_sectors: FloatArray | None = None
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class SafetyDecision:
+    """What the robot is commanded.
+
+    Attributes:
+        velocity: (2,) m/s, odometry frame.
+        emergency: braking harder than the comfort limits was needed this period.
+        limited: the layer changed the model's velocity.
+        reason: the rule that bound, in words ("free", "stop-distance", "intent",
+            "comfort", "yield", "off").
+    """
+
+    velocity: FloatArray
+    emergency: bool = False
+    limited: bool = False
+    reason: str = "free"
+
+
+class VelocityGuard(Protocol):
+    """Anything the loop can put between the model and the tracker."""
+
+    def step(self, request: SafetyRequest) -> SafetyDecision: ...
+
+    def reset(self, velocity: npt.ArrayLike = (0.0, 0.0)) -> None: ...
+
+
+__all__ = ["Pose", "SafetyDecision", "SafetyRequest", "VelocityGuard"]
