@@ -3,27 +3,35 @@
 A room (a floor and six obstacles from 1.6 to 3.8 m away: boxes and cylinders, 0.12 to
 1.2 m tall) is ray-cast (Open3D ``RaycastingScene``) from a camera 0.5 m up and pitched
 15 degrees down, at 320x240, 640x480 and 1280x720, with Kinect-like axial noise growing
-with z^2 (a few seeded noisy frames, cycled). Each frame goes through
+with z^2 (a few seeded noisy frames, cycled). Two fair pairings, each frame through both:
 
-* ours: ``perception.Pipeline`` (known mount), frame to tracked obstacles, every stage;
-* the Open3D reference, built from its standard calls: ``create_from_depth_image``
-  (into the base frame), ``voxel_down_sample``, ``segment_plane`` (the floor),
-  ``cluster_dbscan`` on the rest, and the point nearest the robot centre per cluster;
+* known floor: ours ``perception.Pipeline`` with ``ground = "known"`` (the stated mount)
+  against the Open3D reference without a plane fit: ``create_from_depth_image`` (into
+  the base frame), ``crop`` to the same height band as ours (``min_height`` to
+  ``max_height`` above z = 0), ``voxel_down_sample``, ``cluster_dbscan``, the point
+  nearest the robot centre per cluster;
+* floor found in the data: ours with ``ground = "auto"`` (sampled floor check, RANSAC
+  when it drifted, the levelled base frame) against the same reference with
+  ``segment_plane`` (RANSAC) removing the floor instead of the crop.
 
-both at full resolution and the same voxel size. Per pipeline: median (p50) and p99
+Ours: frame to tracked obstacles, every stage, the tracker's out-of-view memory on. Both
+at full resolution and the same voxel size. Per pipeline: median (p50) and p99
 milliseconds per frame; ``speedup_p50`` is the ratio of the medians, and
-``same_obstacles`` says whether both found the six obstacles in every frame, each nearest
-point on its obstacle and at its exact distance, within two voxels plus three noise
-sigmas (the nearest of many noisy points lies a little short of the surface). Timing lives only here, never in the tests; the machine is
-shared, so expect spread and compare the ratio.
+``same_obstacles`` says whether both found the six obstacles in every frame, each
+nearest point on its obstacle and at its exact distance, within two voxels plus three
+noise sigmas (the nearest of many noisy points lies a little short of the surface).
+Timing lives only here, never in the tests; the machine is shared, so expect spread and
+compare the ratio.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import platform
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -196,12 +204,30 @@ def render_room(sensor: Any, n_frames: int, seed: int = 0) -> list[npt.NDArray[n
 
 
 class Open3DReference:
-    """The standard Open3D pipeline: depth -> cloud (base frame) -> voxels -> floor plane
-    (RANSAC) removed -> DBSCAN -> nearest point per cluster."""
+    """The standard Open3D pipeline: depth -> cloud (base frame) -> floor removed ->
+    voxels -> DBSCAN -> nearest point per cluster.
 
-    def __init__(self, sensor: Any, voxel: float = VOXEL) -> None:
+    Args:
+        sensor: the camera (intrinsics, mount, depth scale, range).
+        voxel: voxel size, metres.
+        floor: ``"ransac"``: the floor is found by ``segment_plane`` on the voxels and
+            removed; ``"known"``: the floor is z = 0 of the base frame and the cloud is
+            cropped to the height band ``band`` first (no plane fit).
+        band: (low, high) metres above z = 0 kept with ``floor = "known"``.
+    """
+
+    def __init__(
+        self,
+        sensor: Any,
+        voxel: float = VOXEL,
+        floor: str = "ransac",
+        band: tuple[float, float] = (0.05, 2.0),
+    ) -> None:
         import open3d as o3d
 
+        if floor not in ("ransac", "known"):
+            message = f"Open3DReference: floor must be 'ransac' or 'known', got {floor!r}"
+            raise ValueError(message)
         self.o3d = o3d
         intr = sensor.intrinsics
         self.intrinsic = o3d.camera.PinholeCameraIntrinsic(
@@ -211,6 +237,11 @@ class Open3DReference:
         self.depth_scale = sensor.depth_scale
         self.max_range = sensor.max_range
         self.voxel = voxel
+        self.floor = floor
+        big = 1e6
+        self.band_box = o3d.geometry.AxisAlignedBoundingBox(
+            np.array([-big, -big, band[0]]), np.array([big, big, band[1]])
+        )
         o3d.utility.random.seed(0)
 
     def __call__(
@@ -226,10 +257,16 @@ class Open3DReference:
             depth_trunc=self.max_range,
         )
         t1 = time.perf_counter()
+        if self.floor == "known":
+            cloud = cloud.crop(self.band_box)
+        t_band = time.perf_counter()
         down = cloud.voxel_down_sample(self.voxel)
         t2 = time.perf_counter()
-        _, floor = down.segment_plane(distance_threshold=0.02, ransac_n=3, num_iterations=100)
-        rest = down.select_by_index(floor, invert=True)
+        if self.floor == "ransac":
+            _, floor = down.segment_plane(distance_threshold=0.02, ransac_n=3, num_iterations=100)
+            rest = down.select_by_index(floor, invert=True)
+        else:
+            rest = down
         t3 = time.perf_counter()
         labels = np.asarray(rest.cluster_dbscan(eps=2.0 * self.voxel, min_points=3))
         t4 = time.perf_counter()
@@ -241,14 +278,13 @@ class Open3DReference:
                 continue
             nearest.append(member[int(np.argmin(np.hypot(member[:, 0], member[:, 1]))), :2])
         t5 = time.perf_counter()
-        stages = {
-            "create_from_depth_image": t1 - t0,
-            "voxel_down_sample": t2 - t1,
-            "segment_plane": t3 - t2,
-            "cluster_dbscan": t4 - t3,
-            "nearest": t5 - t4,
-            "total": t5 - t0,
-        }
+        stages = {"create_from_depth_image": t1 - t0}
+        if self.floor == "known":
+            stages["crop"] = t_band - t1
+        stages["voxel_down_sample"] = t2 - t_band
+        if self.floor == "ransac":
+            stages["segment_plane"] = t3 - t2
+        stages.update({"cluster_dbscan": t4 - t3, "nearest": t5 - t4, "total": t5 - t0})
         return nearest, stages
 
 
@@ -286,24 +322,21 @@ def _percentiles(samples: list[float]) -> dict[str, float]:
     return {"p50_ms": float(np.median(a)), "p99_ms": float(np.percentile(a, 99)), "n": int(a.size)}
 
 
-def bench_resolution(
-    width: int, height: int, focal: float, frames: int, reference_frames: int, threads: int
+def time_ours(
+    sensor: Any, params: Any, depth_frames: list[npt.NDArray[np.uint16]], frames: int
 ) -> dict[str, Any]:
-    """The figures of one resolution (see the module docstring)."""
+    """Our pipeline on ``frames`` frames cycled from ``depth_frames`` (after one untimed
+    pass over them): percentiles, stage medians, and whether every frame matched the room."""
     from interfaces.frames import DepthFrame
-    from perception.params import PerceptionParams
     from perception.pipeline import STAGES, Pipeline
 
-    sensor = room_sensor(width, height, focal)
-    depth_frames = render_room(sensor, 8)
-    params = PerceptionParams(voxel_size=VOXEL, threads=threads)
     pipeline = Pipeline(sensor, params)
     # Warm-up outside the timed loop: compiled kernels load (or compile) on first use.
     for i, d in enumerate(depth_frames):
         pipeline.process(DepthFrame(timestamp=i / 30.0, depth=d, sensor=sensor, index=i))
-    ours: list[float] = []
+    times: list[float] = []
     stages: dict[str, list[float]] = {s: [] for s in STAGES}
-    ours_ok = True
+    ok = True
     for i in range(frames):
         k = len(depth_frames) + i
         frame = DepthFrame(
@@ -311,42 +344,73 @@ def bench_resolution(
         )
         t0 = time.perf_counter()
         result = pipeline.process(frame)
-        ours.append(time.perf_counter() - t0)
+        times.append(time.perf_counter() - t0)
         for s in STAGES:
             stages[s].append(result.timings[s])
-        ours_ok &= matches_truth([np.asarray(o.nearest) for o in result.obstacles])
-
-    reference = Open3DReference(sensor)
-    reference(depth_frames[0])
-    ref_times: list[float] = []
-    ref_stages: dict[str, list[float]] = {}
-    ref_ok = True
-    for i in range(reference_frames):
-        nearest, st = reference(depth_frames[i % len(depth_frames)])
-        ref_times.append(st["total"])
-        for key, value in st.items():
-            ref_stages.setdefault(key, []).append(value)
-        ref_ok &= matches_truth(nearest)
-
-    ours_stats = _percentiles(ours)
-    ref_stats = _percentiles(ref_times)
+        ok &= matches_truth([np.asarray(o.nearest) for o in result.obstacles])
     return {
-        "ours": {
-            **ours_stats,
-            "stages_p50_ms": {s: float(np.median(v) * 1e3) for s, v in stages.items()},
-        },
-        "open3d_reference": {
-            **ref_stats,
-            "stages_p50_ms": {
-                s: float(np.median(v) * 1e3) for s, v in ref_stages.items() if s != "total"
-            },
-        },
-        "speedup_p50": ref_stats["p50_ms"] / ours_stats["p50_ms"],
-        "same_obstacles": bool(ours_ok and ref_ok),
-        "ours_found_all": bool(ours_ok),
-        "reference_found_all": bool(ref_ok),
-        "pixels": width * height,
+        **_percentiles(times),
+        "stages_p50_ms": {s: float(np.median(v) * 1e3) for s, v in stages.items()},
+        "found_all": bool(ok),
     }
+
+
+def time_reference(
+    reference: Open3DReference, depth_frames: list[npt.NDArray[np.uint16]], frames: int
+) -> dict[str, Any]:
+    """The Open3D reference on ``frames`` frames cycled from ``depth_frames`` (after one
+    untimed call)."""
+    reference(depth_frames[0])
+    times: list[float] = []
+    stages: dict[str, list[float]] = {}
+    ok = True
+    for i in range(frames):
+        nearest, st = reference(depth_frames[i % len(depth_frames)])
+        times.append(st["total"])
+        for key, value in st.items():
+            stages.setdefault(key, []).append(value)
+        ok &= matches_truth(nearest)
+    return {
+        **_percentiles(times),
+        "stages_p50_ms": {s: float(np.median(v) * 1e3) for s, v in stages.items() if s != "total"},
+        "found_all": bool(ok),
+    }
+
+
+def _pairing(ours: dict[str, Any], reference: dict[str, Any]) -> dict[str, Any]:
+    return {
+        "ours": {k: v for k, v in ours.items() if k != "found_all"},
+        "open3d_reference": {k: v for k, v in reference.items() if k != "found_all"},
+        "speedup_p50": reference["p50_ms"] / ours["p50_ms"],
+        "same_obstacles": bool(ours["found_all"] and reference["found_all"]),
+        "ours_found_all": bool(ours["found_all"]),
+        "reference_found_all": bool(reference["found_all"]),
+    }
+
+
+def bench_resolution(
+    width: int, height: int, focal: float, frames: int, reference_frames: int, threads: int
+) -> dict[str, Any]:
+    """The figures of one resolution (see the module docstring): the known-floor pairing
+    at the top level, the found-floor pairing under ``auto_floor``."""
+    from perception.params import PerceptionParams
+
+    sensor = room_sensor(width, height, focal)
+    depth_frames = render_room(sensor, 8)
+    params = PerceptionParams(voxel_size=VOXEL, threads=threads)
+    band = (params.min_height, params.max_height)
+    known = _pairing(
+        time_ours(sensor, params, depth_frames, frames),
+        time_reference(
+            Open3DReference(sensor, floor="known", band=band), depth_frames, reference_frames
+        ),
+    )
+    auto_sensor = dataclasses.replace(sensor, ground="auto")
+    auto = _pairing(
+        time_ours(auto_sensor, params, depth_frames, frames),
+        time_reference(Open3DReference(sensor, floor="ransac"), depth_frames, reference_frames),
+    )
+    return {**known, "auto_floor": auto, "pixels": width * height}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -364,6 +428,7 @@ def run(args: argparse.Namespace) -> int:
             f"{args.frames}, {args.reference_frames}, {args.threads}"
         )
         raise ParameterError(message)
+    load_before = os.getloadavg()[0]
     entries = {}
     for name in wanted:
         entries[name] = bench_resolution(
@@ -375,6 +440,11 @@ def run(args: argparse.Namespace) -> int:
         "open3d_reference": main["open3d_reference"],
         "speedup_p50": main["speedup_p50"],
         "same_obstacles": main["same_obstacles"],
+        "auto_floor": main["auto_floor"],
+        "pairings": {
+            "top level": "known floor: ours ground='known' vs Open3D cropped to the height band",
+            "auto_floor": "floor from the data: ours ground='auto' vs Open3D segment_plane",
+        },
         "resolution": "640x480" if "640x480" in entries else wanted[0],
         "resolutions": entries,
         "threads": args.threads,
@@ -390,19 +460,39 @@ def run(args: argparse.Namespace) -> int:
         f"perception benchmark: room with a floor and {len(ROOM)} obstacles, threads={args.threads}"
     )
     print(
-        f"{'resolution':>11} {'ours p50':>9} {'ours p99':>9} {'o3d p50':>9} {'o3d p99':>9} {'speed-up':>9}  same"
+        f"{'resolution':>11} {'floor':>6} {'ours p50':>9} {'ours p99':>9} {'o3d p50':>9} "
+        f"{'o3d p99':>9} {'speed-up':>9}  same"
     )
     for name, e in entries.items():
+        for label, pair in (("known", e), ("auto", e["auto_floor"])):
+            print(
+                f"{name:>11} {label:>6} {pair['ours']['p50_ms']:>8.3f}m "
+                f"{pair['ours']['p99_ms']:>8.3f}m {pair['open3d_reference']['p50_ms']:>8.2f}m "
+                f"{pair['open3d_reference']['p99_ms']:>8.2f}m {pair['speedup_p50']:>8.1f}x  "
+                f"{'yes' if pair['same_obstacles'] else 'NO'}"
+            )
+    print(
+        "(m = milliseconds per frame; ours: frame -> tracked obstacles, all stages; "
+        "known: both given the floor, Open3D cropped to our height band; "
+        "auto: ours ground='auto' vs Open3D segment_plane)"
+    )
+    for label, pair in (("known", main), ("auto", main["auto_floor"])):
+        stages = pair["ours"]["stages_p50_ms"]
+        ref = pair["open3d_reference"]["stages_p50_ms"]
         print(
-            f"{name:>11} {e['ours']['p50_ms']:>8.3f}m {e['ours']['p99_ms']:>8.3f}m "
-            f"{e['open3d_reference']['p50_ms']:>8.2f}m {e['open3d_reference']['p99_ms']:>8.2f}m "
-            f"{e['speedup_p50']:>8.1f}x  {'yes' if e['same_obstacles'] else 'NO'}"
+            f"{label}: ours, stage medians (ms): "
+            + ", ".join(f"{k} {v:.3f}" for k, v in stages.items())
         )
-    print("(m = milliseconds per frame; ours: frame -> tracked obstacles, all stages)")
-    stages = main["ours"]["stages_p50_ms"]
-    print("ours, stage medians (ms): " + ", ".join(f"{k} {v:.3f}" for k, v in stages.items()))
-    ref = main["open3d_reference"]["stages_p50_ms"]
-    print("open3d, stage medians (ms): " + ", ".join(f"{k} {v:.2f}" for k, v in ref.items()))
+        print(
+            f"{label}: open3d, stage medians (ms): "
+            + ", ".join(f"{k} {v:.2f}" for k, v in ref.items())
+        )
+    load = os.getloadavg()
+    doc["machine"]["load_average"] = [load_before, load[0]]
+    print(
+        f"load average (1 min) {load_before:.2f} before, {load[0]:.2f} after, on {os.cpu_count()} CPUs",
+        file=sys.stderr,
+    )
     if args.json is not None:
         write_json_atomic(args.json, doc)
         print(f"wrote {args.json}")
