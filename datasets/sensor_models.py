@@ -39,18 +39,14 @@ import numpy.typing as npt
 from datasets.errors import SensorPresetError
 from interfaces.errors import ValidationError
 from interfaces.sensor import SensorDescription, SensorFileError
+from interfaces.validation import check_number
 
 #: Folder of the shipped sensor presets.
 SENSORS_DIR = Path(__file__).resolve().parent / "sensors"
 
 
 def _check_range(owner: str, name: str, value: float, lo: float, hi: float = math.inf) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        message = f"{owner}.{name} must be a finite number, got {value!r}"
-        raise ValidationError(message)
-    if not lo <= value <= hi:
-        message = f"{owner}.{name} must lie in [{lo}, {hi}], got {value!r}"
-        raise ValidationError(message)
+    check_number(f"{owner}.{name}", value, low=lo, high=hi if math.isfinite(hi) else None)
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,15 +85,15 @@ class DepthNoise:
 
     def __post_init__(self) -> None:
         owner = "DepthNoise"
-        _check_range(owner, "sigma0", self.sigma0, 0.0)
-        _check_range(owner, "sigma2", self.sigma2, 0.0)
-        _check_range(owner, "z_ref", self.z_ref, 0.0)
-        _check_range(owner, "disparity_fb", self.disparity_fb, 0.0)
-        _check_range(owner, "disparity_step", self.disparity_step, 1e-6)
+        _check_range(owner, "sigma0", self.sigma0, 0.0, 1.0)
+        _check_range(owner, "sigma2", self.sigma2, 0.0, 1.0)
+        _check_range(owner, "z_ref", self.z_ref, 0.0, 100.0)
+        _check_range(owner, "disparity_fb", self.disparity_fb, 0.0, 1e5)
+        _check_range(owner, "disparity_step", self.disparity_step, 1e-6, 10.0)
         _check_range(owner, "lateral_sigma", self.lateral_sigma, 0.0, 10.0)
         _check_range(owner, "dropout", self.dropout, 0.0, 1.0)
         _check_range(owner, "edge_dropout", self.edge_dropout, 0.0, 1.0)
-        _check_range(owner, "edge_threshold", self.edge_threshold, 1e-6)
+        _check_range(owner, "edge_threshold", self.edge_threshold, 1e-6, 10.0)
         _check_range(owner, "grazing_start", self.grazing_start, 0.0, math.pi / 2)
         _check_range(owner, "speckles", self.speckles, 0.0, 1000.0)
 
@@ -222,7 +218,7 @@ class ScanNoise:
     dropout: float = 0.0
 
     def __post_init__(self) -> None:
-        _check_range("ScanNoise", "sigma0", self.sigma0, 0.0)
+        _check_range("ScanNoise", "sigma0", self.sigma0, 0.0, 10.0)
         _check_range("ScanNoise", "sigma_rel", self.sigma_rel, 0.0, 1.0)
         _check_range("ScanNoise", "dropout", self.dropout, 0.0, 1.0)
 

@@ -40,8 +40,10 @@ from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
+import tomli_w
 
 from interfaces.errors import ValidationError
+from interfaces.validation import check_integer, check_number
 
 SensorKind = Literal["depth", "cloud", "scan"]
 GroundMode = Literal["known", "auto"]
@@ -56,10 +58,20 @@ class SensorFileError(ValidationError):
     """A sensor description file is missing, unreadable, or has a bad field."""
 
 
-def _positive(where: str, name: str, value: float) -> None:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-        message = f"{where}: {name} must be a finite number > 0, got {value!r}"
-        raise ValidationError(message)
+#: Largest image side, pixels (today's depth cameras stop near 1,300 pixels).
+MAX_IMAGE_SIDE = 16384
+#: Focal lengths, pixels: 1 pixel is a field of view near 180 degrees at any size.
+MIN_FOCAL, MAX_FOCAL = 1.0, 1.0e6
+#: The widest field of view a pinhole description may have on either axis, degrees.
+MAX_FIELD_OF_VIEW_DEG = 170.0
+#: Farthest a sensor may sit from the robot's origin, metres.
+MAX_MOUNT_OFFSET = 100.0
+#: Largest range limit, metres (long-range lidars reach a few hundred).
+MAX_RANGE = 1000.0
+#: Raw depth units per metre: from 1 (metres stored as integers) to a micrometre.
+MAX_DEPTH_SCALE = 1.0e6
+#: Most beams a scan geometry may have.
+MAX_BEAMS = 1_000_000
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,15 +88,26 @@ class Intrinsics:
     def __post_init__(self) -> None:
         for name in ("width", "height"):
             value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
-                message = f"Intrinsics.{name} must be a positive integer, got {value!r}"
+            if not isinstance(value, int) or isinstance(value, bool):
+                message = f"Intrinsics.{name} must be an integer (pixels), got {value!r}"
                 raise ValidationError(message)
+            check_integer(f"Intrinsics.{name}", value, low=1, high=MAX_IMAGE_SIDE)
         for name in ("fx", "fy"):
-            _positive("Intrinsics", name, getattr(self, name))
+            check_number(f"Intrinsics.{name}", getattr(self, name), low=MIN_FOCAL, high=MAX_FOCAL)
+        # The principal point may lie off the image (perception checks that it fits the
+        # frames it reads); here it must only be a pixel position of a real sensor.
         for name in ("cx", "cy"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value)):
-                message = f"Intrinsics.{name} must be a finite number, got {value!r}"
+            check_number(f"Intrinsics.{name}", getattr(self, name), low=-MAX_FOCAL, high=MAX_FOCAL)
+        limit = math.tan(math.radians(MAX_FIELD_OF_VIEW_DEG / 2.0))
+        for focal, size in (("fx", self.width), ("fy", self.height)):
+            half_extent = 0.5 * size / getattr(self, focal)
+            if half_extent > limit:
+                fov = 2.0 * math.degrees(math.atan(half_extent))
+                message = (
+                    f"Intrinsics.{focal} = {getattr(self, focal)!r} gives a field of view of "
+                    f"{fov:.1f} degrees over {size} pixels; a pinhole description must stay "
+                    f"within {MAX_FIELD_OF_VIEW_DEG:g} degrees"
+                )
                 raise ValidationError(message)
 
     @property
@@ -126,10 +149,12 @@ class Mount:
 
     def __post_init__(self) -> None:
         for name in ("x", "y", "z"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value)):
-                message = f"Mount.{name} must be a finite number (metres), got {value!r}"
-                raise ValidationError(message)
+            check_number(
+                f"Mount.{name} (metres)",
+                getattr(self, name),
+                low=-MAX_MOUNT_OFFSET,
+                high=MAX_MOUNT_OFFSET,
+            )
         r = np.asarray(self.rotation, dtype=np.float64)
         if r.shape != (3, 3) or not np.all(np.isfinite(r)):
             message = f"Mount.rotation must be a finite 3x3 matrix, got {self.rotation!r}"
@@ -146,6 +171,8 @@ class Mount:
 
     @classmethod
     def from_rpy(cls, x: float, y: float, z: float, roll: float, pitch: float, yaw: float) -> Mount:
+        for name, angle in (("roll", roll), ("pitch", pitch), ("yaw", yaw)):
+            check_number(f"Mount.{name} (radians)", angle, low=-4 * math.pi, high=4 * math.pi)
         r = rpy_to_matrix(roll, pitch, yaw)
         return cls(x, y, z, tuple(tuple(float(v) for v in row) for row in r))
 
@@ -181,18 +208,14 @@ class ScanGeometry:
     n_beams: int
 
     def __post_init__(self) -> None:
-        if not math.isfinite(self.angle_min):
-            message = f"ScanGeometry.angle_min must be finite, got {self.angle_min!r}"
+        check_number("ScanGeometry.angle_min", self.angle_min, low=-2 * math.pi, high=2 * math.pi)
+        step = check_number(
+            "ScanGeometry.angle_increment", self.angle_increment, low=-math.pi, high=math.pi
+        )
+        if step == 0:
+            message = "ScanGeometry.angle_increment must be non-zero, got 0"
             raise ValidationError(message)
-        if not (math.isfinite(self.angle_increment) and self.angle_increment != 0):
-            message = (
-                "ScanGeometry.angle_increment must be finite and non-zero, "
-                f"got {self.angle_increment!r}"
-            )
-            raise ValidationError(message)
-        if self.n_beams <= 0:
-            message = f"ScanGeometry.n_beams must be > 0, got {self.n_beams!r}"
-            raise ValidationError(message)
+        check_integer("ScanGeometry.n_beams", self.n_beams, low=1, high=MAX_BEAMS)
 
 
 @dataclass(frozen=True, slots=True)
@@ -231,10 +254,21 @@ class SensorDescription:
         if self.kind == "depth" and self.intrinsics is None:
             message = "SensorDescription.intrinsics is required for kind 'depth'"
             raise ValidationError(message)
-        _positive("SensorDescription", "depth_scale", self.depth_scale)
-        if not (math.isfinite(self.min_range) and self.min_range >= 0):
-            message = f"SensorDescription.min_range must be >= 0 m, got {self.min_range!r}"
-            raise ValidationError(message)
+        check_number(
+            "SensorDescription.depth_scale (raw units per metre)",
+            self.depth_scale,
+            low=0.0,
+            low_open=True,
+            high=MAX_DEPTH_SCALE,
+        )
+        check_number("SensorDescription.min_range (m)", self.min_range, low=0.0, high=MAX_RANGE)
+        check_number(
+            "SensorDescription.max_range (m)",
+            self.max_range,
+            low=0.0,
+            low_open=True,
+            high=MAX_RANGE,
+        )
         if not (self.max_range > self.min_range):
             message = (
                 "SensorDescription.max_range must exceed min_range, got "
@@ -313,8 +347,8 @@ class SensorDescription:
         return out
 
     def to_toml(self) -> str:
-        """Serialise as TOML text."""
-        return _dict_to_toml(self.to_dict())
+        """Serialise as TOML text (``tomli-w``: scalars first, then one table each)."""
+        return tomli_w.dumps(self.to_dict())
 
     def save(self, path: str | Path) -> None:
         """Write the TOML file atomically (temporary file, then rename)."""
@@ -366,6 +400,13 @@ def _sensor_from_dict(data: dict[str, Any], where: str) -> SensorDescription:
                 message = f"{where}: [intrinsics] must be a table, got {t!r}"
                 raise SensorFileError(message)
             w = f"{where} [intrinsics]"
+            allowed = {"width", "height", "fx", "fy", "cx", "cy"}
+            extra = set(t) - allowed
+            if extra:
+                message = (
+                    f"{w}: unknown field(s) {sorted(extra)!r}; expected some of {sorted(allowed)!r}"
+                )
+                raise SensorFileError(message)
             for key in ("width", "height"):
                 if key not in t:
                     message = f"{w}: missing field {key!r} (an integer, pixels)"
@@ -373,14 +414,20 @@ def _sensor_from_dict(data: dict[str, Any], where: str) -> SensorDescription:
                 if isinstance(t[key], bool) or not isinstance(t[key], int):
                     message = f"{w}: field {key!r} must be an integer, got {t[key]!r}"
                     raise SensorFileError(message)
-            intrinsics = Intrinsics(
-                width=t["width"],
-                height=t["height"],
-                fx=_number(w, t, "fx"),
-                fy=_number(w, t, "fy"),
-                cx=_number(w, t, "cx"),
-                cy=_number(w, t, "cy"),
-            )
+            try:
+                intrinsics = Intrinsics(
+                    width=t["width"],
+                    height=t["height"],
+                    fx=_number(w, t, "fx"),
+                    fy=_number(w, t, "fy"),
+                    cx=_number(w, t, "cx"),
+                    cy=_number(w, t, "cy"),
+                )
+            except SensorFileError:
+                raise
+            except ValidationError as exc:
+                message = f"{w}: {exc}"
+                raise SensorFileError(message) from exc
         mount = None
         if "mount" in data:
             t = data["mount"]
@@ -450,33 +497,6 @@ def _sensor_from_dict(data: dict[str, Any], where: str) -> SensorDescription:
     except ValidationError as exc:
         message = f"{where}: {exc}"
         raise SensorFileError(message) from exc
-
-
-def _toml_value(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        return repr(value)
-    if isinstance(value, str):
-        escaped = value.replace("\\", "\\\\").replace('"', '\\"')
-        return f'"{escaped}"'
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    message = f"cannot write {value!r} as TOML"
-    raise TypeError(message)
-
-
-def _dict_to_toml(data: dict[str, Any]) -> str:
-    """Minimal TOML writer for flat tables of scalars and arrays (one level of tables)."""
-    lines = [f"{k} = {_toml_value(v)}" for k, v in data.items() if not isinstance(v, dict)]
-    for key, table in data.items():
-        if isinstance(table, dict):
-            lines.append("")
-            lines.append(f"[{key}]")
-            lines.extend(f"{k} = {_toml_value(v)}" for k, v in table.items())
-    return "\n".join(lines) + "\n"
 
 
 __all__ = [

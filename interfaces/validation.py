@@ -89,9 +89,18 @@ def check_integer(
     *,
     low: int | None = None,
     high: int | None = None,
+    allow_float: bool = True,
     error: type[Exception] = ValidationError,
 ) -> int:
-    """``value`` as an int (a whole float such as ``3.0`` is accepted), within [low, high]."""
+    """``value`` as an int within [low, high].
+
+    A whole float such as ``3.0`` is accepted unless ``allow_float`` is false (a field
+    that is stored as given and used as an index must be an ``int`` already).
+    """
+    if not allow_float and isinstance(value, float):
+        expected = describe_range(low, high).replace("a finite number", "an integer", 1)
+        message = f"{where} must be {expected}, got {value!r}"
+        raise error(message)
     number = check_number(where, value, low=low, high=high, integer=True, error=error)
     return int(number)
 

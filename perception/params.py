@@ -51,40 +51,20 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Literal
 
+from interfaces.validation import check_integer, check_number
 from perception.errors import ParameterError
 
 Connectivity = Literal[4, 8]
 
 
-def _check_number(
-    where: str,
-    name: str,
-    value: object,
-    *,
-    low: float | None = None,
-    high: float | None = None,
-    low_open: bool = False,
-) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        message = f"{where}.{name} must be a finite number, got {value!r}"
-        raise ParameterError(message)
-    if low is not None and (value <= low if low_open else value < low):
-        rule = f"> {low}" if low_open else f">= {low}"
-        message = f"{where}.{name} must be {rule}, got {value!r}"
-        raise ParameterError(message)
-    if high is not None and value > high:
-        message = f"{where}.{name} must be <= {high}, got {value!r}"
-        raise ParameterError(message)
+def _check_number(where: str, name: str, value: object, **bounds: Any) -> None:
+    check_number(f"{where}.{name}", value, error=ParameterError, **bounds)
 
 
 def _check_int(where: str, name: str, value: object, *, low: int, high: int | None = None) -> None:
-    if isinstance(value, bool) or not isinstance(value, int):
-        message = f"{where}.{name} must be an integer, got {value!r}"
-        raise ParameterError(message)
-    if value < low or (high is not None and value > high):
-        rule = f">= {low}" if high is None else f"in [{low}, {high}]"
-        message = f"{where}.{name} must be {rule}, got {value!r}"
-        raise ParameterError(message)
+    check_integer(
+        f"{where}.{name}", value, low=low, high=high, allow_float=False, error=ParameterError
+    )
 
 
 @dataclass(frozen=True, slots=True)

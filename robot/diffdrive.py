@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 
 from interfaces.state import RobotState
+from interfaces.validation import check_number
 from robot.errors import ParameterError
 from robot.limits import limit_wheel_accel, saturate_wheels
 
@@ -44,12 +45,9 @@ class DiffDriveParams:
 
 
 def _check_positive(owner: str, name: str, value: float, *, allow_inf: bool = False) -> None:
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0
-    ok = ok and (math.isfinite(value) or (allow_inf and value == math.inf))
-    if not ok:
-        rule = "a number > 0 (inf allowed)" if allow_inf else "a finite number > 0"
-        message = f"{owner}.{name} must be {rule}, got {value!r}"
-        raise ParameterError(message)
+    check_number(
+        f"{owner}.{name}", value, low=0.0, low_open=True, allow_inf=allow_inf, error=ParameterError
+    )
 
 
 @dataclass(frozen=True, slots=True)

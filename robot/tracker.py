@@ -39,9 +39,9 @@ and rate-limited to ``max_wheel_accel``.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 
+from interfaces.validation import check_number
 from robot.diffdrive import DiffDriveParams, wrap_angle
 from robot.errors import ParameterError
 from robot.limits import limit_wheel_accel, saturate_wheels
@@ -82,22 +82,29 @@ class TrackerParams:
     reverse_hysteresis: float = 0.35
 
     def __post_init__(self) -> None:
+        w = "TrackerParams"
         for name in ("k_v", "k_t", "lookahead_time", "max_wheel_speed", "wheel_base"):
-            _check(name, getattr(self, name), "a finite number > 0", lambda v: v > 0)
-        for name in ("k_td", "steer_speed"):
-            _check(name, getattr(self, name), "a finite number >= 0", lambda v: v >= 0)
-        _check(
-            "reverse_hysteresis",
-            self.reverse_hysteresis,
-            "a finite number in [0, pi/2)",
-            lambda v: 0 <= v < math.pi / 2,
-        )
-        accel = self.max_wheel_accel
-        if isinstance(accel, bool) or not isinstance(accel, (int, float)) or not accel > 0:
-            message = (
-                f"TrackerParams.max_wheel_accel must be a number > 0 (inf allowed), got {accel!r}"
+            check_number(
+                f"{w}.{name}", getattr(self, name), low=0.0, low_open=True, error=ParameterError
             )
-            raise ParameterError(message)
+        for name in ("k_td", "steer_speed"):
+            check_number(f"{w}.{name}", getattr(self, name), low=0.0, error=ParameterError)
+        check_number(
+            f"{w}.reverse_hysteresis",
+            self.reverse_hysteresis,
+            low=0.0,
+            high=math.pi / 2,
+            high_open=True,
+            error=ParameterError,
+        )
+        check_number(
+            f"{w}.max_wheel_accel",
+            self.max_wheel_accel,
+            low=0.0,
+            low_open=True,
+            allow_inf=True,
+            error=ParameterError,
+        )
         if not isinstance(self.reverse, bool):
             message = f"TrackerParams.reverse must be a bool, got {self.reverse!r}"
             raise ParameterError(message)
@@ -109,14 +116,6 @@ class TrackerParams:
             max_wheel_speed=self.max_wheel_speed,
             max_wheel_accel=self.max_wheel_accel,
         )
-
-
-def _check(name: str, value: object, rule: str, test: Callable[[float], bool]) -> None:
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool)
-    ok = ok and math.isfinite(value) and test(float(value))  # type: ignore[arg-type]
-    if not ok:
-        message = f"TrackerParams.{name} must be {rule}, got {value!r}"
-        raise ParameterError(message)
 
 
 @dataclass(frozen=True, slots=True)

@@ -185,7 +185,9 @@ def test_a_bad_noise_field_is_named():
     data = load_preset("kinect").sensor.to_dict()
     with pytest.raises(SensorPresetError, match="sigmaa"):
         preset_from_dict({**data, "noise": {"sigmaa": 0.1}}, where="cam.toml")
-    with pytest.raises(SensorPresetError, match="dropout must lie in"):
+    with pytest.raises(
+        SensorPresetError, match=r"dropout must be a finite number >= 0 and <= 1, got 1.5"
+    ):
         preset_from_dict({**data, "noise": {"dropout": 1.5}}, where="cam.toml")
     with pytest.raises(SensorPresetError, match="must be a number"):
         preset_from_dict({**data, "noise": {"dropout": "lots"}}, where="cam.toml")

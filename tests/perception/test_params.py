@@ -21,14 +21,14 @@ def test_defaults_are_the_documented_ones() -> None:
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"voxel_size": 0.0}, r"voxel_size must be >= 0.001"),
+        ({"voxel_size": 0.0}, r"voxel_size must be a finite number >= 0.001 and <= 2, got 0.0"),
         ({"voxel_size": float("nan")}, r"voxel_size must be a finite number"),
         ({"min_height": 0.5, "max_height": 0.2}, r"max_height must exceed min_height"),
-        ({"stride": 0}, r"stride must be in \[1, 64\]"),
-        ({"stride": 1.5}, r"stride must be an integer"),
+        ({"stride": 0}, r"stride must be a whole number >= 1 and <= 64, got 0"),
+        ({"stride": 1.5}, r"stride must be an integer >= 1 and <= 64, got 1.5"),
         ({"connectivity": 6}, r"connectivity must be 4 or 8"),
-        ({"min_cell_points": 0}, r"min_cell_points must be >= 1"),
-        ({"threads": -1}, r"threads must be in \[0, 256\]"),
+        ({"min_cell_points": 0}, r"min_cell_points must be a whole number >= 1, got 0"),
+        ({"threads": -1}, r"threads must be a whole number >= 0 and <= 256, got -1"),
         ({"ground": {"seed": 1}}, r"ground must be a GroundParams"),
     ],
 )
@@ -38,9 +38,14 @@ def test_bad_parameters_name_the_field_and_the_rule(kwargs: dict, match: str) ->
 
 
 def test_nested_parameters_are_validated_too() -> None:
-    with pytest.raises(ParameterError, match=r"TrackingParams.gate must be > 0.0"):
+    with pytest.raises(
+        ParameterError, match=r"TrackingParams.gate must be a finite number > 0, got 0.0"
+    ):
         TrackingParams(gate=0.0)
-    with pytest.raises(ParameterError, match=r"GroundParams.max_tilt must be <= 1.57"):
+    with pytest.raises(
+        ParameterError,
+        match=r"GroundParams.max_tilt must be a finite number > 0 and <= 1.5708, got 2.0",
+    ):
         GroundParams(max_tilt=2.0)
     with pytest.raises(ParameterError, match=r"max_sensor_height must exceed min_sensor_height"):
         GroundParams(min_sensor_height=1.0, max_sensor_height=0.5)
@@ -68,7 +73,8 @@ def test_parameter_file_errors_name_the_file_and_the_field(tmp_path: Path) -> No
         PerceptionParams.load(path)
     path.write_text("[tracking]\ngate = -1.0\n")
     with pytest.raises(
-        ParameterError, match=r"p.toml \[tracking\]: TrackingParams.gate must be > 0.0"
+        ParameterError,
+        match=r"p.toml \[tracking\]: TrackingParams.gate must be a finite number > 0",
     ):
         PerceptionParams.load(path)
     path.write_text("min_height = 'low'\n")
