@@ -6,8 +6,17 @@
 The loop (``wallguard.runtime.loop``) reads a frame, perceives its obstacles, corrects the
 operator's nominal velocity with the impedance model, and writes wheel speeds to the
 robot. A sensor that delivers no frame within ``--stall-timeout`` stops the robot; so does
-a lost serial port (the driver stops it on reconnect), a bump or a cliff; Ctrl-C stops it
-and leaves the Create 2 in Passive.
+a lost serial port (the driver stops it on reconnect), a bump or a cliff; Ctrl-C, SIGTERM,
+SIGHUP and every other catchable signal stop it and leave the Create 2 in Passive; on a
+real port the driver runs in a supervisor process that stops the robot if this process is
+killed outright. A robot link that does not come back is exit status 3 and a warning.
+
+``run`` is assembled from parts that can each be read and tested alone: the options
+(:func:`check_args`, :func:`load_inputs`, :func:`session_options`), the recording
+(:func:`open_viewer`, :func:`open_outputs`), the fault injection
+(:class:`PortLossInjection`), and the summary (:class:`LiveSummary`, which keeps running
+aggregates rather than every tick, :func:`safety_figures`, :func:`build_summary`,
+:func:`exit_status`).
 """
 
 from __future__ import annotations
@@ -16,8 +25,15 @@ import argparse
 import json
 import math
 import sys
+import threading
+import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+#: Exit status when the robot link was lost and did not come back (a real robot may
+#: still be moving); 128 + N after signal N (130 for Ctrl-C), 0 otherwise.
+EXIT_ROBOT_LOST = 3
 
 
 def register(sub: Any) -> None:
@@ -35,7 +51,7 @@ def register(sub: Any) -> None:
             "(the emulated Create 2's pose drives the renderer)."
         ),
     )
-    parser.add_argument("--sensor", required=True, help=SENSOR_HELP)
+    parser.add_argument("--sensor", required=True, action="append", help=SENSOR_HELP)
     parser.add_argument("--robot", default="sim", help=f"{ROBOT_HELP} (default: sim)")
     parser.add_argument(
         "--nominal",
@@ -90,6 +106,12 @@ def register(sub: Any) -> None:
         help="stop the robot when no frame came for this long, seconds (default 0.15)",
     )
     parser.add_argument(
+        "--link-timeout",
+        type=float,
+        default=5.0,
+        help="end the run when a lost robot link has not come back for this long, seconds (default 5)",
+    )
+    parser.add_argument(
         "--stall-at",
         type=float,
         help="fault injection: the synthetic sensor stops delivering this many seconds in",
@@ -134,66 +156,108 @@ def register(sub: Any) -> None:
     parser.set_defaults(handler=run)
 
 
-def _check_args(args: argparse.Namespace) -> None:
+# -- options -----------------------------------------------------------------------------
+
+
+def check_args(args: argparse.Namespace) -> None:
+    """Every numeric option in its range, before anything starts (SessionError naming it)."""
+    from interfaces.validation import check_integer, check_number
     from wallguard.runtime.session import SessionError
 
-    checks = [
-        ("--width", args.width, args.width > 0),
-        ("--height", args.height, args.height > 0),
-        ("--rate", args.rate, math.isfinite(args.rate) and args.rate > 0),
-        (
-            "--speed-limit",
-            args.speed_limit,
-            math.isfinite(args.speed_limit) and args.speed_limit > 0,
-        ),
-        (
-            "--stall-timeout",
-            args.stall_timeout,
-            math.isfinite(args.stall_timeout) and args.stall_timeout > 0,
-        ),
-        (
-            "--replay-speed",
-            args.replay_speed,
-            math.isfinite(args.replay_speed) and args.replay_speed > 0,
-        ),
-    ]
+    check_integer("--width", args.width, low=8, high=4096, error=SessionError)
+    check_integer("--height", args.height, low=8, high=4096, error=SessionError)
+    check_number("--rate (frames per second)", args.rate, low=0.1, high=1000.0, error=SessionError)
+    check_number(
+        "--speed-limit (m/s)",
+        args.speed_limit,
+        low=0.0,
+        low_open=True,
+        high=5.0,
+        error=SessionError,
+    )
+    check_number(
+        "--stall-timeout (s)",
+        args.stall_timeout,
+        low=0.0,
+        low_open=True,
+        high=10.0,
+        error=SessionError,
+    )
+    check_number(
+        "--link-timeout (s)",
+        args.link_timeout,
+        low=0.0,
+        low_open=True,
+        high=600.0,
+        error=SessionError,
+    )
+    check_number(
+        "--replay-speed", args.replay_speed, low=0.0, low_open=True, high=1000.0, error=SessionError
+    )
     if args.duration is not None:
-        checks.append(("--duration", args.duration, args.duration > 0))
-    for name, value, ok in checks:
-        if not ok:
-            message = f"{name} must be a number > 0, got {value!r}"
-            raise SessionError(message)
-
-
-def run(args: argparse.Namespace) -> int:
-    from wallguard import rerun_log
-    from wallguard.commands.sim import resolve_model
-    from wallguard.runtime.loop import LoopParams
-    from wallguard.runtime.session import (
-        RobotBackendSpec,
-        SensorSpec,
-        Session,
-        SessionError,
-        SessionOptions,
-        closed_loop_summary,
+        check_number(
+            "--duration (s)",
+            args.duration,
+            low=0.0,
+            low_open=True,
+            allow_inf=True,
+            error=SessionError,
+        )
+    if args.stall_at is not None:
+        check_number("--stall-at (s)", args.stall_at, low=0.0, error=SessionError)
+    check_number("--stall-for (s)", args.stall_for, low=0.0, allow_inf=True, error=SessionError)
+    if args.lose_port_at is not None:
+        check_number("--lose-port-at (s)", args.lose_port_at, low=0.0, error=SessionError)
+    check_number(
+        "--lose-port-for (s)", args.lose_port_for, low=0.0, high=3600.0, error=SessionError
     )
 
-    _check_args(args)
-    sensor = SensorSpec.parse(args.sensor)
+
+@dataclass(frozen=True, slots=True)
+class LiveInputs:
+    """What the options name, loaded: the sensors, the robot, the scene (synthetic
+    sensors), the model and the perception parameters."""
+
+    sensors: tuple[Any, ...]
+    robot: Any
+    scene: Any
+    params: Any
+    perception_params: Any
+
+
+def load_inputs(args: argparse.Namespace) -> LiveInputs:
+    """Parse ``--sensor`` (repeated) and ``--robot``; load the scene and the parameters."""
+    from wallguard.commands.sim import resolve_model
+    from wallguard.runtime.session import RobotBackendSpec, SensorSpec, SessionError
+
+    texts = args.sensor if isinstance(args.sensor, list) else [args.sensor]
+    sensors = tuple(SensorSpec.parse(text) for text in texts)
     robot = RobotBackendSpec.parse(args.robot)
+    if args.lose_port_at is not None and robot.kind != "emulator":
+        message = "--lose-port-at needs --robot emulator (it pulls the emulated robot's cable)"
+        raise SessionError(message)
     scene = None
-    if sensor.kind == "synthetic":
+    if sensors[0].kind == "synthetic":
         from datasets.scene import load_scene
 
-        scene = load_scene(sensor.argument)
+        scene = load_scene(sensors[0].argument)
     params = resolve_model(args, scene.params if scene is not None else "paper-exp2")
     perception_params = None
     if args.perception_params is not None:
         from perception.params import PerceptionParams
 
         perception_params = PerceptionParams.load(args.perception_params)
-    options = SessionOptions(
-        params=params,
+    return LiveInputs(sensors, robot, scene, params, perception_params)
+
+
+def session_options(args: argparse.Namespace, inputs: LiveInputs) -> Any:
+    """The session's options from the command line."""
+    from wallguard.runtime.loop import LoopParams
+    from wallguard.runtime.session import SessionOptions
+
+    synthetic = inputs.sensors[0].kind == "synthetic"
+    return SessionOptions(
+        params=inputs.params,
         nominal=args.nominal,
         perception=args.perception,
         camera=args.camera,
@@ -203,137 +267,324 @@ def run(args: argparse.Namespace) -> int:
         noise=not args.no_noise,
         seed=args.seed,
         sensor_file=args.sensor_file,
-        perception_params=perception_params,
+        perception_params=inputs.perception_params,
         loop=LoopParams(
             speed_limit=args.speed_limit,
             stall_timeout=args.stall_timeout,
-            frame_period=1.0 / args.rate if sensor.kind == "synthetic" else 1.0 / 30.0,
+            link_timeout=args.link_timeout,
+            frame_period=1.0 / args.rate if synthetic else 1.0 / 30.0,
         ),
         stall_at=args.stall_at,
         stall_for=args.stall_for,
         replay_speed=args.replay_speed,
         virtual_time=bool(args.fast),
     )
-    duration = (
-        args.duration
-        if args.duration is not None
-        else (scene.duration if scene is not None else math.inf)
-    )
 
-    sinks: list[Any] = []
-    logger = None
-    recording = None
+
+def run_duration(args: argparse.Namespace, scene: Any) -> float:
+    """``--duration``, else the scene's, else until stopped."""
+    if args.duration is not None:
+        return float(args.duration)
+    return float(scene.duration) if scene is not None else math.inf
+
+
+# -- recording ---------------------------------------------------------------------------
+
+
+def open_viewer(args: argparse.Namespace) -> Any:
+    """The rerun recording of ``--rerun FILE`` or ``--rerun-serve`` (None without)."""
+    from wallguard import rerun_log
+
     if args.rerun is not None:
-        recording = rerun_log.to_file(args.rerun)
-    elif args.rerun_serve:
+        return rerun_log.to_file(args.rerun)
+    if args.rerun_serve:
         recording, url, web = rerun_log.serve()
         print(
             f"rerun: view the run with `rerun --connect {url}` or in a browser at {web}",
             file=sys.stderr,
             flush=True,
         )
-    outputs = None
-    if args.out is not None:
-        from wallguard.outputs import RunOutputs
+        return recording
+    return None
 
-        identity = {
-            "command": "live",
-            "sensor": args.sensor,
-            "robot": args.robot,
-            "params": params.name,
-        }
-        outputs = RunOutputs(args.out, identity, len(params.layers), overwrite=args.overwrite)
-        sinks.append(outputs)
-    ticks: list[Any] = []
-    events: list[tuple[str, float]] = []
 
-    def on_event(name: str, t: float) -> None:
-        events.append((name, t))
-        print(f"wallguard live: {name} at t = {t - start:.2f} s", file=sys.stderr, flush=True)
+def open_outputs(args: argparse.Namespace, inputs: LiveInputs) -> Any:
+    """The ``--out`` folder's writer (None without)."""
+    if args.out is None:
+        return None
+    from wallguard.outputs import RunOutputs
 
-    if args.lose_port_at is not None and robot.kind != "emulator":
-        message = "--lose-port-at needs --robot emulator (it pulls the emulated robot's cable)"
-        raise SessionError(message)
-    session = Session(sensor, robot, options, scene=scene, sinks=sinks)
-    start = session.clock.now()
-    port_lost_at: list[float] = []
-    if args.lose_port_at is not None:
-        import threading
-        import time
+    identity = {
+        "command": "live",
+        "sensor": args.sensor if len(args.sensor) > 1 else args.sensor[0],
+        "robot": args.robot,
+        "params": inputs.params.name,
+    }
+    return RunOutputs(args.out, identity, len(inputs.params.layers), overwrite=args.overwrite)
+
+
+# -- fault injection ---------------------------------------------------------------------
+
+
+class PortLossInjection:
+    """``--lose-port-at T --lose-port-for D``: the emulated robot's cable is pulled T
+    seconds after :meth:`start` for D seconds; :attr:`lost_at` is when (monotonic)."""
+
+    def __init__(self, at: float | None, duration: float) -> None:
+        self.at = at
+        self.duration = duration
+        self.lost_at: list[float] = []
+        self._timer: threading.Timer | None = None
+
+    def start(self, emulator: Any) -> None:
+        if self.at is None or emulator is None:
+            return
 
         def pull_the_cable() -> None:
-            port_lost_at.append(time.monotonic())
-            session.emulator.lose_port(args.lose_port_for)
+            self.lost_at.append(time.monotonic())
+            emulator.lose_port(self.duration)
 
-        timer = threading.Timer(args.lose_port_at, pull_the_cable)
-        timer.daemon = True
-        timer.start()
-    if recording is not None:
-        radius = scene.robot.radius if scene is not None else 0.17
-        logger = rerun_log.RerunLogger(recording, params, robot_radius=radius, scene=scene)
-        session.loop.sinks.append(logger)
-    report = None
-    interrupted = False
-    try:
-        print(
-            f"wallguard live: {args.sensor} -> {args.robot}, params {params.name}, "
-            f"stall timeout {args.stall_timeout:g} s (Ctrl-C stops the robot)",
-            file=sys.stderr,
-            flush=True,
-        )
-        report = session.run(duration, on_tick=ticks.append, on_event=on_event)
-    except KeyboardInterrupt:
-        interrupted = True
-    finally:
-        session.close()
-        if logger is not None:
-            logger.close()
-        if outputs is not None:
-            outputs.close()
-    final_mode = None
-    safety: dict[str, Any] = {}
+        self._timer = threading.Timer(self.at, pull_the_cable)
+        self._timer.daemon = True
+        self._timer.start()
+
+    def cancel(self) -> None:
+        if self._timer is not None:
+            self._timer.cancel()
+
+
+# -- the summary -------------------------------------------------------------------------
+
+
+class LiveSummary:
+    """Running aggregates of a live run (a bounded amount of memory however long it runs).
+
+    Call it with every tick. :meth:`figures` gives the keys of
+    ``wallguard.runtime.session.closed_loop_summary`` (goal, contact and clearance from the
+    true poses, with a scene) from the aggregates rather than from a list of every tick.
+    """
+
+    def __init__(self, scene: Any = None) -> None:
+        self.scene = scene
+        self.frames = 0
+        self.last_speed = 0.0
+        self.last_wheels = (0.0, 0.0)
+        self.last_t = 0.0
+        self.min_clearance = math.inf
+        self.last_clearance: float | None = None
+        self.time_to_goal: float | None = None
+        self._clearance: Any = None
+        if scene is not None:
+            from datasets.geometry import Clearance
+
+            self._clearance = Clearance(scene)
+
+    def __call__(self, tick: Any) -> None:
+        self.frames += 1
+        self.last_speed = float(tick.speed)
+        self.last_wheels = (float(tick.wheels[0]), float(tick.wheels[1]))
+        self.last_t = float(tick.t)
+        if self._clearance is None:
+            return
+        pose = tick.true_pose if tick.true_pose is not None else tick.pose
+        c = float(self._clearance.minimum(pose[0], pose[1], tick.t))
+        if math.isfinite(c):
+            self.min_clearance = min(self.min_clearance, c)
+            self.last_clearance = c
+        robot = self.scene.robot
+        if (
+            self.time_to_goal is None
+            and robot.mode == "goal"
+            and robot.goal is not None
+            and math.hypot(pose[0] - robot.goal[0], pose[1] - robot.goal[1]) <= robot.goal_tolerance
+        ):
+            self.time_to_goal = float(tick.t)
+
+    def figures(self, end: str) -> dict[str, Any]:
+        """closed_loop_summary's keys (empty without a scene or a tick)."""
+        if self.scene is None or self.frames == 0:
+            return {}
+        finite = math.isfinite(self.min_clearance)
+        return {
+            "scene": self.scene.name,
+            "frames": self.frames,
+            "reached_goal": self.time_to_goal is not None,
+            "time_to_goal_s": self.time_to_goal,
+            "collided": bool(finite and self.min_clearance < 0.0),
+            "min_clearance_m": self.min_clearance,
+            "final_clearance_m": self.last_clearance
+            if self.scene.robot.mode == "constant"
+            else None,
+            "final_speed_mps": self.last_speed,
+            "end": end,
+        }
+
+
+def safety_figures(session: Any, injection: PortLossInjection) -> dict[str, Any]:
+    """With the emulator: seconds from a stall or a pulled cable to the robot receiving
+    its stop command (from the emulator's log of Drive Direct commands)."""
+    if session.emulator is None:
+        return {}
+    from wallguard.runtime.robot_backends import emulator_drive_log, first_stop_after
+
+    figures: dict[str, Any] = {}
+    log = emulator_drive_log(session.emulator)
+    stalled_at = getattr(session.source, "stalled_at", None)
+    if stalled_at is not None:
+        # from the moment the first missing frame was due to the robot receiving the stop
+        stop = first_stop_after(log, stalled_at)
+        figures["stall_stop_s"] = None if stop is None else stop - stalled_at
+    if injection.lost_at:
+        stop = first_stop_after(log, injection.lost_at[0])
+        figures["port_loss_stop_s"] = None if stop is None else stop - injection.lost_at[0]
+    return figures
+
+
+def robot_mode_at_exit(session: Any) -> str | None:
+    """The Create 2's OI mode after the run: the emulator's own, or the last reported."""
     if session.emulator is not None:
-        from wallguard.runtime.robot_backends import emulator_drive_log, first_stop_after
+        return str(session.emulator.mode.name)
+    driver = getattr(session.robot, "driver", None)
+    mode = getattr(driver, "mode", None) if driver is not None else None
+    return None if mode is None else str(mode.name)
 
-        final_mode = session.emulator.mode.name
-        log = emulator_drive_log(session.emulator)
-        stalled_at = getattr(session.source, "stalled_at", None)
-        if stalled_at is not None:
-            # from the moment the first missing frame was due to the robot receiving the stop
-            stop = first_stop_after(log, stalled_at)
-            safety["stall_stop_s"] = None if stop is None else stop - stalled_at
-        if port_lost_at:
-            stop = first_stop_after(log, port_lost_at[0])
-            safety["port_loss_stop_s"] = None if stop is None else stop - port_lost_at[0]
+
+def build_summary(
+    args: argparse.Namespace,
+    inputs: LiveInputs,
+    report: Any,
+    end: str,
+    running: LiveSummary,
+) -> dict[str, Any]:
+    """The run's summary: how it ended, its counts, and the scene's figures."""
     summary: dict[str, Any] = {
-        "sensor": args.sensor,
+        "sensor": args.sensor if len(args.sensor) > 1 else args.sensor[0],
         "robot": args.robot,
-        "params": params.name,
-        "end": "interrupted" if interrupted else (report.reason if report is not None else "error"),
-        "frames": len(ticks),
+        "params": inputs.params.name,
+        "end": end,
+        "frames": running.frames,
         "stalls": report.stalls if report is not None else None,
         "link_losses": report.link_losses if report is not None else None,
         "duration_s": report.duration if report is not None else None,
+        "last_command_mps": list(running.last_wheels),
     }
     if report is not None and report.detail:
         summary["detail"] = report.detail
-    if scene is not None and ticks and report is not None:
-        summary.update(
-            {k: v for k, v in closed_loop_summary(scene, ticks, report).items() if k not in summary}
-        )
-    summary.update(safety)
-    if final_mode is not None:
-        summary["robot_mode_at_exit"] = final_mode
-    if outputs is not None and ticks and not interrupted:
+    summary.update({k: v for k, v in running.figures(end).items() if k not in summary})
+    return summary
+
+
+def exit_status(summary: dict[str, Any], signal_stop: Any) -> tuple[int, list[str]]:
+    """The exit status and the lines to warn with: 128 + N after signal N, 3 when the
+    robot link was lost (a real robot may still be moving), 0 otherwise."""
+    mode = summary.get("robot_mode_at_exit")
+    left = f", left in {mode}" if mode else ""
+    if signal_stop is not None:
+        name = signal_stop.name
+        what = "interrupted" if name == "SIGINT" else f"{name} received"
+        return signal_stop.exit_status, [f"wallguard live: {what}; robot stopped{left}"]
+    if summary.get("end") == "robot-lost":
+        wheels = summary.get("last_command_mps") or [0.0, 0.0]
+        return EXIT_ROBOT_LOST, [
+            "wallguard live: WARNING: the robot link was lost and did not come back within "
+            "--link-timeout.",
+            f"wallguard live: WARNING: the last wheel speeds sent were {wheels[0]:+.2f} / "
+            f"{wheels[1]:+.2f} m/s and no stop could be sent since: a real robot may still be "
+            "moving. Stop it by hand (the power button) before anything else.",
+        ]
+    return 0, []
+
+
+# -- the command -------------------------------------------------------------------------
+
+
+def _close_all(closers: list[Any]) -> list[str]:
+    """Run every closer (each even if another fails); the failures in words."""
+    problems = []
+    for close in closers:
+        try:
+            close()
+        except Exception as exc:  # the summary must still be printed
+            problems.append(f"{type(exc).__name__}: {exc}")
+    return problems
+
+
+def run(args: argparse.Namespace) -> int:
+    from wallguard import rerun_log
+    from wallguard.runtime.session import Session
+    from wallguard.runtime.signals import StopSignal, stop_on_signals
+
+    check_args(args)
+    inputs = load_inputs(args)
+    options = session_options(args, inputs)
+    duration = run_duration(args, inputs.scene)
+    running = LiveSummary(inputs.scene)
+    injection = PortLossInjection(args.lose_port_at, args.lose_port_for)
+    report = None
+    signal_stop: StopSignal | None = None
+    session = None
+    problems: list[str] = []
+    with stop_on_signals():
+        recording = outputs = logger = None
+        try:
+            recording = open_viewer(args)
+            outputs = open_outputs(args, inputs)
+            sinks = [outputs] if outputs is not None else []
+            session = Session(
+                inputs.sensors, inputs.robot, options, scene=inputs.scene, sinks=sinks
+            )
+            start = session.clock.now()
+
+            def on_event(name: str, t: float) -> None:
+                print(
+                    f"wallguard live: {name} at t = {t - start:.2f} s", file=sys.stderr, flush=True
+                )
+
+            injection.start(session.emulator)
+            if recording is not None:
+                radius = inputs.scene.robot.radius if inputs.scene is not None else 0.17
+                logger = rerun_log.RerunLogger(
+                    recording, inputs.params, robot_radius=radius, scene=inputs.scene
+                )
+                session.loop.sinks.append(logger)
+            print(
+                f"wallguard live: {' + '.join(args.sensor)} -> {args.robot}, params "
+                f"{inputs.params.name}, stall timeout {args.stall_timeout:g} s "
+                "(Ctrl-C stops the robot)",
+                file=sys.stderr,
+                flush=True,
+            )
+            report = session.run(duration, on_tick=running, on_event=on_event)
+        except StopSignal as exc:
+            signal_stop = exc
+        except KeyboardInterrupt:
+            signal_stop = StopSignal(2)
+        finally:
+            injection.cancel()
+            closers = [c.close for c in (session, logger, outputs) if c is not None]
+            problems = _close_all(closers)
+    if session is None:
+        return signal_stop.exit_status if signal_stop is not None else 1
+    end = (
+        "interrupted"
+        if signal_stop is not None
+        else (report.reason if report is not None else "error")
+    )
+    summary = build_summary(args, inputs, report, end, running)
+    if signal_stop is not None:
+        summary["signal"] = signal_stop.name
+    summary.update(safety_figures(session, injection))
+    mode = robot_mode_at_exit(session)
+    if mode is not None:
+        summary["robot_mode_at_exit"] = mode
+    if problems:
+        summary["close_errors"] = problems
+    if outputs is not None and running.frames and signal_stop is None:
         from wallguard.outputs import summarise_files
 
-        outputs.finish({**summary, **summarise_files(outputs.partial, len(params.layers))})
+        outputs.finish({**summary, **summarise_files(outputs.partial, len(inputs.params.layers))})
     print(json.dumps(summary, indent=2, default=str))
-    if interrupted:
-        print(
-            "wallguard live: interrupted; robot stopped"
-            + (f", left in {final_mode}" if final_mode else ""),
-            file=sys.stderr,
-        )
-        return 130
-    return 0
+    status, warnings = exit_status(summary, signal_stop)
+    for line in [*(f"wallguard live: while closing: {p}" for p in problems), *warnings]:
+        print(line, file=sys.stderr)
+    return status

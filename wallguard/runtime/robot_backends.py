@@ -2,6 +2,8 @@
 
 * :class:`SimRobot`: a kinematic differential drive (``robot.DiffDriveRobot``) that moves
   when the run's clock advances (simulation, and ``wallguard live --robot sim``);
+* :class:`PointMassRobot`: the paper's point mass, moving exactly at the model's
+  velocity (holonomic: it takes velocities, not wheel speeds);
 * :class:`RecordedRobot`: no robot at all (offline processing): the pose is the
   recording's own (each frame's ground truth or recorded camera pose) or fixed, and the
   wheel commands are only logged;
@@ -81,6 +83,104 @@ class SimRobot:
             self.body.step(self._command[0], self._command[1], h)
             remaining -= h
         self._t = max(self._t, now)
+
+    def close(self) -> None:
+        self.stop()
+
+
+class PointMassRobot:
+    """The paper's robot: a mass point that moves exactly at the commanded velocity.
+
+    A holonomic back-end (``holonomic = True``): the loop hands it the model's sub-step
+    velocities (:meth:`drive_velocity`), which it follows in :meth:`advance`, so its
+    path is the one the model integrated. A mass point has no heading of its own;
+    ``theta`` (where a mounted camera looks) is the direction of the operator's
+    velocity: following the corrected velocity instead would swing the camera round
+    whenever the walls push the robot back or aside, and a camera that looks away
+    loses the obstacle that pushed.
+
+    Args:
+        pose: (x, y, theta) at ``start_time``, metres and radians.
+        velocity: (vx, vy) m/s it already moves at (the paper's runs start at speed).
+        start_time: the clock time of ``pose``, seconds.
+    """
+
+    holonomic = True
+
+    def __init__(
+        self,
+        pose: Pose = (0.0, 0.0, 0.0),
+        velocity: tuple[float, float] = (0.0, 0.0),
+        *,
+        start_time: float = 0.0,
+    ) -> None:
+        self._x, self._y, self._theta = (float(v) for v in pose)
+        self._v = (float(velocity[0]), float(velocity[1]))
+        self._t = float(start_time)
+        self._profile = np.array([self._v], dtype=np.float64)
+        self._step = math.inf
+        self._segment, self._segment_left = 0, math.inf
+        self._heading: float | None = None
+
+    def pose(self) -> Pose:
+        return (self._x, self._y, self._theta)
+
+    def true_pose(self) -> Pose:
+        return self.pose()
+
+    def velocity(self) -> tuple[float, float, float]:
+        return (self._v[0], self._v[1], 0.0)
+
+    def drive_velocity(
+        self, profile: npt.ArrayLike, step: float, intent: npt.ArrayLike = (0.0, 0.0)
+    ) -> None:
+        path = np.asarray(profile, dtype=np.float64).reshape(-1, 2)
+        if len(path) == 0 or not np.all(np.isfinite(path)) or not (step > 0):
+            message = f"PointMassRobot.drive_velocity: expected (n >= 1, 2) finite m/s and a step > 0 s, got shape {path.shape}, step {step!r}"
+            raise ValueError(message)
+        self._profile = path
+        self._step = float(step)
+        self._segment, self._segment_left = 0, self._step
+        ix, iy = (float(v) for v in np.asarray(intent, dtype=np.float64).reshape(2))
+        self._heading = math.atan2(iy, ix) if math.hypot(ix, iy) > 1e-6 else None
+
+    def drive(self, left: float, right: float) -> None:
+        """Wheel speeds mean nothing to a mass point: only a stop (0, 0) is accepted."""
+        if left != 0.0 or right != 0.0:
+            message = "PointMassRobot has no wheels: the loop drives it with drive_velocity"
+            raise TypeError(message)
+        self.stop()
+
+    def stop(self) -> None:
+        self._profile = np.zeros((1, 2))
+        self._step = math.inf
+        self._segment, self._segment_left = 0, math.inf
+        self._v = (0.0, 0.0)
+
+    def advance(self, now: float) -> None:
+        remaining = now - self._t
+        if remaining <= 0.0:
+            return
+        if self._heading is not None:
+            self._theta = self._heading
+        x, y = self._x, self._y
+        path = self._profile
+        last = len(path) - 1
+        k, left = self._segment, self._segment_left
+        while remaining > 1e-12:
+            h = remaining if k >= last else min(left, remaining)
+            vx, vy = path[k]
+            x += h * vx
+            y += h * vy
+            remaining -= h
+            left -= h
+            self._v = (float(vx), float(vy))
+            if k < last and left <= 1e-12:
+                k += 1
+                left = self._step
+        self._x, self._y = x, y
+        self._segment, self._segment_left = k, left
+        self._t = now
 
     def close(self) -> None:
         self.stop()
@@ -394,23 +494,40 @@ RECONNECT_INTERVAL = 0.05
 
 
 def create2_on_port(
-    port: str, *, initial_pose: Pose = (0.0, 0.0, 0.0), driver_config: Any = None
+    port: str,
+    *,
+    initial_pose: Pose = (0.0, 0.0, 0.0),
+    driver_config: Any = None,
+    supervised: bool = True,
 ) -> Create2Robot:
-    """The real Create 2 on ``port`` (``/dev/ttyUSB0``, a ``/dev/serial/by-id`` link)."""
+    """The real Create 2 on ``port`` (``/dev/ttyUSB0``, a ``/dev/serial/by-id`` link).
+
+    ``supervised`` (the default) runs the driver in a supervisor process of its own
+    (``robot.create2.supervisor``) that stops the robot and leaves it in Passive when
+    this process dies or freezes, SIGKILL and out-of-memory kills included; False runs
+    it in this process (the robot then keeps its last command if this process is killed).
+    """
     from robot import Create2Driver, DriverConfig
+    from robot.create2.supervisor import SupervisedDriver
 
     config = (
         driver_config
         if driver_config is not None
         else DriverConfig(reconnect_interval=RECONNECT_INTERVAL)
     )
-    driver = Create2Driver(port, config)
-    return Create2Robot(driver, initial_pose=initial_pose)
+    driver: Any = SupervisedDriver(port, config) if supervised else Create2Driver(port, config)
+    try:
+        return Create2Robot(driver, initial_pose=initial_pose)
+    except BaseException:
+        with contextlib.suppress(Exception):
+            driver.close()
+        raise
 
 
 __all__ = [
     "RECONNECT_INTERVAL",
     "Create2Robot",
+    "PointMassRobot",
     "RecordedRobot",
     "RecordedVelocityOperator",
     "SimRobot",

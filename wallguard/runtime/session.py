@@ -9,9 +9,10 @@ the loop (:func:`simulate_perceived`).
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -50,28 +51,41 @@ class SessionError(WallGuardError, ValueError):
     """A ``--sensor`` / ``--robot`` specification that cannot be used."""
 
 
-SENSOR_HELP = "realsense[:SERIAL|:FILE.bag] | bag:FILE | seq:DIR | synthetic:SCENE"
+SENSOR_HELP = (
+    "realsense[:SERIAL|:FILE.bag] | bag:FILE | seq:DIR | synthetic:SCENE, each optionally "
+    "followed by @SENSOR.toml (its own sensor file: mount and limits; for synthetic, the "
+    "camera preset or file); repeat --sensor for several sensors"
+)
 ROBOT_HELP = "create2:PORT | emulator | sim"
 
 
 @dataclass(frozen=True, slots=True)
 class SensorSpec:
-    """A parsed ``--sensor``: ``kind`` in realsense / bag / seq / synthetic, and its argument."""
+    """A parsed ``--sensor``: ``kind`` in realsense / bag / seq / synthetic, its argument,
+    and its own sensor file (``...@front.toml``: mount and limits; for a synthetic sensor
+    the camera preset or file), "" for the session's default."""
 
     kind: Literal["realsense", "bag", "seq", "synthetic"]
     argument: str = ""
+    sensor_file: str = ""
 
     @classmethod
     def parse(cls, text: str) -> SensorSpec:
-        kind, _, argument = text.partition(":")
+        body, at, sensor_file = text.rpartition("@")
+        if not at or ("/" in sensor_file and not sensor_file.endswith(".toml")):
+            body, sensor_file = text, ""
+        elif not sensor_file:
+            message = f"--sensor {text!r}: nothing after '@' (expected @SENSOR.toml or a preset name)"
+            raise SessionError(message)
+        kind, _, argument = body.partition(":")
         kind = kind.strip().lower()
         if kind == "realsense":
-            return cls("realsense", argument)
+            return cls("realsense", argument, sensor_file)
         if kind in ("bag", "seq", "synthetic"):
             if not argument:
                 message = f"--sensor {text!r}: {kind} needs an argument ({kind}:...); expected {SENSOR_HELP}"
                 raise SessionError(message)
-            return cls(kind, argument)  # type: ignore[arg-type]
+            return cls(kind, argument, sensor_file)  # type: ignore[arg-type]
         message = f"--sensor {text!r}: unknown sensor kind {kind!r}; expected {SENSOR_HELP}"
         raise SessionError(message)
 
@@ -146,11 +160,15 @@ class Session:
     """A source, a robot and a loop, ready to :meth:`run`; close it in a ``finally``.
 
     ``scene`` replaces loading ``synthetic:SCENE`` from a file (a scene built in code).
+    ``sensor`` may be several specifications (a forward camera and a rear scanner, each
+    with its own mount): their frames are merged (:class:`~wallguard.runtime.multisensor.
+    MergedSource`) and perceived by one ``MultiSensorPerceiver``; :attr:`seen_sectors` is
+    the union of what they see.
     """
 
     def __init__(
         self,
-        sensor: SensorSpec,
+        sensor: SensorSpec | Sequence[SensorSpec],
         robot: RobotBackendSpec,
         options: SessionOptions,
         *,
@@ -158,7 +176,21 @@ class Session:
         clock: Clock | None = None,
         sinks: list[Sink] | None = None,
     ) -> None:
-        self.sensor_spec = sensor
+        self.sensor_specs: tuple[SensorSpec, ...] = (
+            (sensor,) if isinstance(sensor, SensorSpec) else tuple(sensor)
+        )
+        if not self.sensor_specs:
+            message = "a session needs at least one --sensor"
+            raise SessionError(message)
+        sensor = self.sensor_spec = self.sensor_specs[0]
+        scenes = {s.argument for s in self.sensor_specs if s.kind == "synthetic"}
+        if len(scenes) > 1 or (scenes and sensor.kind != "synthetic"):
+            message = f"--sensor: synthetic sensors must all render one scene and come first, got {sorted(scenes)}"
+            raise SessionError(message)
+        if len(self.sensor_specs) > 1 and options.virtual_time:
+            message = "several --sensor run in real time only (not with a virtual clock)"
+            raise SessionError(message)
+        self.sensors: list[SensorDescription | None] = []
         self.robot_spec = robot
         self.options = options
         self.scene: Scene | None = None
@@ -240,8 +272,45 @@ class Session:
         return SensorDescription.load(self.options.sensor_file)
 
     def _source(self) -> tuple[Any, SensorDescription | None]:
-        spec = self.sensor_spec
+        """The run's frame source and its sensor (None for several: their frames say)."""
+        if len(self.sensor_specs) == 1:
+            source, description = self._source_for(self.sensor_spec)
+            self.sensors = [description]
+            return source, description
+        from wallguard.runtime.multisensor import MergedSource, unique_names
+
+        sources: list[Any] = []
+        descriptions: list[SensorDescription | None] = []
+        try:
+            for spec in self.sensor_specs:
+                source, description = self._source_for(spec)
+                sources.append(source)
+                descriptions.append(description)
+        except BaseException:
+            for source in sources:
+                with contextlib.suppress(Exception):
+                    source.close()
+            raise
+        self.sensors = unique_names(descriptions)
+        self._several_sensors = True
+        return MergedSource(sources, self.sensors), None
+
+    @property
+    def seen_sectors(self) -> Any:
+        """(S, 2) radians, robot base frame: what the sensors see together, for the safety
+        layer's ``SafetyRequest.seen_sectors`` (None when no sensor's geometry is known)."""
+        from wallguard.runtime.multisensor import seen_sectors
+
+        return seen_sectors(self.sensors)
+
+    def _source_for(self, spec: SensorSpec) -> tuple[Any, SensorDescription | None]:
         o = self.options
+        if spec.sensor_file:
+            o = replace(
+                o,
+                camera=spec.sensor_file if spec.kind == "synthetic" else o.camera,
+                sensor_file=Path(spec.sensor_file) if spec.kind != "synthetic" else o.sensor_file,
+            )
         if spec.kind == "synthetic":
             assert self.scene is not None
             renderer: Any
@@ -262,7 +331,7 @@ class Session:
             return source, getattr(renderer, "sensor", None)
         if spec.kind == "realsense":
             argument = spec.argument
-            template = self._sensor_template()
+            template = SensorDescription.load(o.sensor_file) if o.sensor_file else None
             if argument.endswith((".bag", ".db3")):
                 path = Path(argument)
                 if not path.is_file():
@@ -296,7 +365,9 @@ class Session:
             else open_source(str(path))
         )
         sensor = reader.sensor
-        self._several_sensors = len(getattr(reader, "sensors", {})) > 1
+        self._several_sensors = (
+            getattr(self, "_several_sensors", False) or len(getattr(reader, "sensors", {})) > 1
+        )
         return ReplaySource(
             iter(reader), self.clock, speed=o.replay_speed, on_close=reader.close
         ), sensor
