@@ -7,6 +7,7 @@ the odometry (world) frame the model works in, SI units.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -61,13 +62,18 @@ class SafetyDecision:
         emergency: braking harder than the comfort limits was needed this period.
         limited: the layer changed the model's velocity.
         reason: the rule that bound, in words ("free", "stop-distance", "intent",
-            "comfort", "yield", "off").
+            "comfort", "yield", "off", "fault": a non-finite input, the robot stops).
+        max_angular_speed: rad/s, the yaw rate the tracker may use this period (the
+            footprint's sweep while turning is part of the stopping rule); inf: no limit.
+        clearance: metres, the smallest boundary distance to a reported point (inf: none).
     """
 
     velocity: FloatArray
     emergency: bool = False
     limited: bool = False
     reason: str = "free"
+    max_angular_speed: float = math.inf
+    clearance: float = math.inf
 
 
 class VelocityGuard(Protocol):

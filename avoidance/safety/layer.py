@@ -1,0 +1,296 @@
+"""The safety layer: after the impedance model, before the tracker (see docs/safety.md).
+
+Each command period, in this order:
+
+1. **Intent (§2).** The model's velocity X'_v is split along the operator's command X'_e
+   (already clipped to the profile's speed): the part along it is kept within
+   [0, |X'_e|] (never against the command, never faster), the sideways part is kept only
+   as far as the sensors see (the sideways part is shortened until the direction lies in
+   a seen sector), and the result is cut to |X'_e|. A zero command gives zero. With
+   ``yield = true`` the model may also move with no command or against it (the paper's
+   yielding), but only in a direction the sensors see now.
+2. **Stopping rule (§1).** For every reported point (obstacles and this frame's unconfirmed
+   hazards), the speed along the chosen direction is capped so that a comfortable stop
+   (comfort deceleration, jerk-limited S-curve, after the latency) ends ``stop_margin``
+   short of it (:mod:`avoidance.safety.braking`). Turning is limited so that the footprint's
+   sweep eats at most a quarter of the nearest free distance, and that sweep is taken off
+   every distance.
+3. **Comfort (§3).** The output follows that target with its acceleration and jerk limited
+   to the profile's comfort limits (a jerk-limited second-order tracker), so a jump of the
+   model's velocity (an obstacle leaving the outer wall with M_e = 0) never reaches the
+   wheels.
+4. **Emergency (§1).** If the comfortable output is faster than an emergency stop
+   (emergency deceleration, no jerk ramp) allows, the output is cut to that speed:
+   ``emergency = True``. A cut that the drive could not deliver along the new direction
+   (more than the emergency deceleration in one period) brakes along the previous
+   direction instead, which by construction can always stop.
+
+The layer is pure numpy and keeps only the previous output velocity and acceleration.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import numpy.typing as npt
+
+from avoidance.safety.braking import rotation_allowance, speed_cap
+from avoidance.safety.contract import SafetyDecision, SafetyRequest
+from avoidance.safety.profile import RobotProfile
+from avoidance.safety.seen import check_sectors, forward_sector, in_sectors
+from interfaces.validation import check_number
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Share of the nearest free distance that turning may eat (the rest is for translation).
+ROTATION_SHARE = 0.25
+#: Speeds below this (m/s) are no motion.
+SMALL_SPEED = 1e-6
+#: How finely the sideways part is shortened to reach seen space (steps from 1 to 0).
+_SEEN_STEPS = np.linspace(1.0, 0.0, 65)
+
+
+def _norm(v: FloatArray) -> float:
+    return float(math.hypot(float(v[0]), float(v[1])))
+
+
+def _clip_norm(v: FloatArray, limit: float) -> FloatArray:
+    n = _norm(v)
+    return v * (limit / n) if n > limit else v
+
+
+def _vector(name: str, value: npt.ArrayLike) -> FloatArray:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.size != 2:
+        message = f"SafetyRequest.{name} must have shape (2,), got {arr.shape}"
+        raise ValueError(message)
+    return arr.reshape(2).copy()
+
+
+def _points(name: str, value: npt.ArrayLike) -> FloatArray:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.size == 0:
+        return arr.reshape(0, 2)
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        message = f"SafetyRequest.{name} must have shape (P, 2), got {arr.shape}"
+        raise ValueError(message)
+    return arr
+
+
+class SafetyLayer:
+    """The guard between the impedance model and the tracker (a ``VelocityGuard``).
+
+    Args:
+        profile: the robot's footprint, limits and safety settings; with
+            ``profile.safety.enabled = False`` the model's velocity passes untouched.
+    """
+
+    def __init__(self, profile: RobotProfile) -> None:
+        self.profile = profile
+        self._v = np.zeros(2)
+        self._a = np.zeros(2)
+
+    @property
+    def velocity(self) -> FloatArray:
+        """(2,) m/s, the last output velocity, world frame."""
+        return self._v.copy()
+
+    @property
+    def acceleration(self) -> FloatArray:
+        """(2,) m/s^2, the comfort tracker's acceleration state."""
+        return self._a.copy()
+
+    def reset(self, velocity: npt.ArrayLike = (0.0, 0.0)) -> None:
+        """Forget the past: the robot moves at ``velocity`` (2,) m/s and does not accelerate."""
+        self._v = np.asarray(velocity, dtype=np.float64).reshape(2).copy()
+        self._a = np.zeros(2)
+
+    def step(self, request: SafetyRequest) -> SafetyDecision:
+        """One command period: the velocity the robot is commanded (see the module docstring)."""
+        dt = check_number("SafetyRequest.dt (s)", request.dt, low=0.0, low_open=True, high=10.0)
+        model = _vector("model_velocity", request.model_velocity)
+        operator = _vector("operator_velocity", request.operator_velocity)
+        if not self.profile.safety.enabled:
+            self._v, self._a = model.copy(), np.zeros(2)
+            return SafetyDecision(velocity=model, reason="off")
+        obstacles = _points("obstacles_world", request.obstacles_world)
+        hazards = _points("hazards_world", request.hazards_world)
+        points = np.concatenate([obstacles, hazards], axis=0)
+        pose = tuple(float(p) for p in request.pose)
+        finite = (
+            len(pose) == 3
+            and all(math.isfinite(p) for p in pose)
+            and bool(np.all(np.isfinite(model)))
+            and bool(np.all(np.isfinite(operator)))
+            and bool(np.all(np.isfinite(points)))
+            and math.isfinite(float(request.latency))
+        )
+        if not finite:
+            # a fault in what the layer is told: stop (the drive brakes as hard as it can)
+            self._v, self._a = np.zeros(2), np.zeros(2)
+            return SafetyDecision(
+                velocity=np.zeros(2),
+                emergency=True,
+                limited=True,
+                reason="fault",
+                max_angular_speed=0.0,
+            )
+        x, y, theta = pose
+        sectors = (
+            forward_sector(self.profile.safety.field_of_view)
+            if request.seen_sectors is None
+            else check_sectors(request.seen_sectors)
+        )
+        limits = self.profile.limits
+        settings = self.profile.safety
+
+        # §2: what the operator asked for
+        wanted, reason = self._intent(self.profile.clip_command(operator), model, theta, sectors)
+        wanted = _clip_norm(wanted, limits.max_speed)
+
+        # §1: free distances from the footprint (and what turning may eat of them)
+        latency = max(float(request.latency), settings.latency_budget, dt)
+        distance, _, normals = self.profile.footprint.nearest((x, y, theta), points)
+        free = distance - settings.stop_margin
+        nearest = float(free.min()) if len(free) else math.inf
+        omega, sweep = rotation_allowance(
+            nearest,
+            self.profile.footprint.sweep_radius,
+            latency,
+            limits.angular_deceleration,
+            limits.max_angular_speed,
+            ROTATION_SHARE,
+        )
+        free = free - sweep
+        target = wanted
+        speed = _norm(target)
+        if speed > SMALL_SPEED:
+            cap = speed_cap(
+                target / speed,
+                free,
+                normals,
+                latency,
+                limits.comfort_acceleration,
+                limits.comfort_jerk,
+            )
+            if cap < speed:
+                target = target * (cap / speed)
+                reason = "stop-distance"
+
+        # §3: comfort limits on the output
+        out, accel = self._track(target, dt)
+        if reason == "free" and _norm(out - target) > 1e-9:
+            reason = "comfort"
+
+        # §1: an emergency stop where the comfortable output cannot stop in time
+        emergency = False
+        out_speed = _norm(out)
+        if out_speed > SMALL_SPEED:
+            direction = out / out_speed
+            cap_e = speed_cap(direction, free, normals, latency, limits.emergency_deceleration)
+            if out_speed > cap_e + 1e-9:
+                emergency = True
+                reason = "stop-distance"
+                out = self._emergency(direction, out_speed, cap_e, free, normals, latency, dt)
+                accel = np.zeros(2)  # the comfort tracker starts afresh from here
+        self._v, self._a = out.copy(), accel
+        return SafetyDecision(
+            velocity=out,
+            emergency=emergency,
+            limited=bool(_norm(out - model) > 1e-9),
+            reason=reason,
+            max_angular_speed=float(omega),
+            clearance=float(distance.min()) if len(distance) else math.inf,
+        )
+
+    def _intent(
+        self, operator: FloatArray, model: FloatArray, theta: float, sectors: FloatArray
+    ) -> tuple[FloatArray, str]:
+        """§2: the part of the model's velocity the operator asked for, into seen space."""
+        yield_ = self.profile.safety.yield_
+        command = _norm(operator)
+        if command <= SMALL_SPEED:
+            if not yield_ or _norm(model) <= SMALL_SPEED:
+                return np.zeros(2), "intent"
+            bearing = math.atan2(model[1], model[0]) - theta
+            seen = bool(in_sectors([bearing], sectors)[0])
+            return (model.copy(), "yield") if seen else (np.zeros(2), "yield")
+        u = operator / command
+        along = float(model @ u)
+        side = model - along * u
+        reason = "free"
+        if not yield_ and not 0.0 <= along <= command:
+            along = min(max(along, 0.0), command)
+            reason = "intent"
+        if _norm(side) > SMALL_SPEED or along < 0.0:
+            candidates = along * u[None, :] + _SEEN_STEPS[:, None] * side[None, :]
+            bearings = np.arctan2(candidates[:, 1], candidates[:, 0]) - theta
+            ok = in_sectors(bearings, sectors)
+            ok[-1] |= along >= 0.0  # the operator's own direction needs no sensor
+            first = np.flatnonzero(ok)
+            if len(first) == 0:
+                return np.zeros(2), "yield"
+            if first[0] > 0:
+                reason = "intent" if not yield_ else "yield"
+            v = candidates[first[0]].copy()
+        else:
+            v = along * u
+        if not yield_ and _norm(v) > command:
+            v = v * (command / _norm(v))
+            reason = "intent"
+        return v, reason
+
+    def _track(self, target: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
+        """§3: one step of a jerk-limited tracker of ``target``: (velocity, acceleration).
+
+        The acceleration heads for the largest value from which ramping down at the jerk
+        limit still ends exactly on the target (discrete form of a = sqrt(2 j |e|)), moves
+        there by at most j dt, and stays within the comfort acceleration.
+        """
+        a_max = self.profile.limits.comfort_acceleration
+        j_max = self.profile.limits.comfort_jerk
+        v, a = self._v, self._a
+        error = target - v
+        gap = _norm(error)
+        if gap > 0.0:
+            jd = j_max * dt
+            reach = 0.5 * (-jd + math.sqrt(jd * jd + 8.0 * j_max * gap))
+            desired = error / gap * min(a_max, reach)
+        else:
+            desired = np.zeros(2)
+        accel = _clip_norm(a + _clip_norm(desired - a, j_max * dt), a_max)
+        out = v + accel * dt
+        if gap > 0.0 and float(error @ (target - out)) <= 0.0:
+            # this step reaches (or would pass) the target: land on it
+            out = target.copy()
+            accel = (target - v) / dt
+        return out, accel
+
+    def _emergency(
+        self,
+        direction: FloatArray,
+        speed: float,
+        cap: float,
+        free: FloatArray,
+        normals: FloatArray,
+        latency: float,
+        dt: float,
+    ) -> FloatArray:
+        """§1: the velocity that stops in time, braking at most at the emergency deceleration
+        where that is enough."""
+        decel = self.profile.limits.emergency_deceleration
+        previous = _norm(self._v)
+        floor = max(0.0, previous - decel * dt)  # the slowest the drive reaches this period
+        if cap >= floor - 1e-9 or previous <= SMALL_SPEED:
+            return direction * min(cap, speed)
+        back = self._v / previous
+        cap_back = speed_cap(back, free, normals, latency, decel)
+        if cap_back >= floor - 1e-9:
+            return back * min(cap_back, max(floor, speed))
+        # too late for the drive (something appeared inside the emergency distance): the
+        # slowest command that is still safe, zero when the margin is already gone
+        return direction * min(cap, speed)
+
+
+__all__ = ["ROTATION_SHARE", "SafetyLayer"]
