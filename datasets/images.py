@@ -3,6 +3,13 @@
 Accepted content: 16-bit unsigned integers (raw units; metres = raw / depth_scale) or
 floating point metres (TIFF, NPY), one channel; 0, NaN and inf mean "no data".
 
+Decoders are strict: a file whose compressed data does not decode to exactly the image's
+size is an error naming the file and the strip, never a warning (libtiff, behind OpenCV,
+only warns about a corrupt PackBits strip and fills it with garbage). TIFF is read with
+``tifffile`` and ``imagecodecs`` (every strip's decoded size checked), PGM (binary ``P5`` and text
+``P2``, 8 or 16 bits, big-endian as the format says) by a reader here, PNG by OpenCV
+after a completeness check (:func:`datasets.tum.read_depth_png`).
+
 The sensor description comes from, in order: the ``sensor`` argument, a
 ``sensor.toml`` in the image's folder, or a guess logged as a warning: pinhole
 intrinsics of a 525-pixel focal length at 640 pixels width (scaled with the width),
@@ -65,13 +72,10 @@ def read_depth_image(path: str | Path) -> npt.NDArray[Any]:
         except (ValueError, OSError, EOFError) as exc:
             message = f"{p}: not a readable .npy array ({exc})"
             raise RecordingError(message) from exc
+    elif suffix == ".pgm":
+        image = read_pgm(p)
     else:
-        import cv2
-
-        image = cv2.imdecode(np.fromfile(p, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
-        if image is None:
-            message = f"{p}: cannot be decoded as {suffix[1:].upper()} (truncated or corrupt)"
-            raise RecordingError(message)
+        image = read_tiff(p)
     if image.ndim != 2:
         message = f"{p}: a depth image must have one channel, got shape {image.shape}"
         raise RecordingError(message)
@@ -84,6 +88,190 @@ def read_depth_image(path: str | Path) -> npt.NDArray[Any]:
         f"got {image.dtype}"
     )
     raise RecordingError(message)
+
+
+def read_pgm(path: str | Path) -> npt.NDArray[Any]:
+    """A PGM image (binary ``P5`` or text ``P2``) as (H, W) uint16, or uint8 for 8-bit files.
+
+    16-bit samples are big-endian (the Netpbm rule). Raises :class:`RecordingError`
+    naming the file for a bad header, a sample above ``maxval``, or data that is cut
+    short or too long.
+    """
+    p = Path(path)
+    data = p.read_bytes()
+    magic = data[:2]
+    if magic not in (b"P5", b"P2"):
+        message = f"{p}: not a PGM file (starts with {data[:2]!r}, expected b'P5' or b'P2')"
+        raise RecordingError(message)
+    # The header: magic, width, height, maxval, each separated by whitespace and
+    # comments (# to the end of the line), then one whitespace byte before binary data.
+    fields: list[int] = []
+    i = 2
+    while len(fields) < 3:
+        while i < len(data) and (data[i : i + 1].isspace() or data[i : i + 1] == b"#"):
+            if data[i : i + 1] == b"#":
+                end = data.find(b"\n", i)
+                i = len(data) if end < 0 else end + 1
+            else:
+                i += 1
+        start = i
+        while i < len(data) and data[i : i + 1].isdigit():
+            i += 1
+        if i == start:
+            names = ("width", "height", "maxval")
+            message = f"{p}: PGM header has no {names[len(fields)]} (byte {start})"
+            raise RecordingError(message)
+        fields.append(int(data[start:i]))
+    width, height, maxval = fields
+    if not (1 <= width <= 65535 and 1 <= height <= 65535):
+        message = f"{p}: PGM size {width}x{height} is outside 1..65535 pixels"
+        raise RecordingError(message)
+    if not 1 <= maxval <= 65535:
+        message = f"{p}: PGM maxval must be 1..65535, got {maxval}"
+        raise RecordingError(message)
+    dtype = np.dtype(">u2") if maxval > 255 else np.dtype("u1")
+    count = width * height
+    if magic == b"P5":
+        if i >= len(data) or not data[i : i + 1].isspace():
+            message = f"{p}: PGM header must end with one whitespace byte (byte {i})"
+            raise RecordingError(message)
+        body = data[i + 1 :]
+        expected = count * dtype.itemsize
+        if len(body) != expected:
+            cut = "cut short" if len(body) < expected else "too long"
+            message = (
+                f"{p}: PGM data is {cut}: {len(body)} bytes for {width}x{height} "
+                f"{8 * dtype.itemsize}-bit samples, expected {expected}"
+            )
+            raise RecordingError(message)
+        samples = np.frombuffer(body, dtype=dtype)
+    else:
+        try:
+            samples = np.array(data[i:].split(), dtype=np.int64)
+        except ValueError as exc:
+            message = f"{p}: PGM (P2) samples must be decimal integers"
+            raise RecordingError(message) from exc
+        if samples.size != count:
+            message = (
+                f"{p}: PGM (P2) holds {samples.size} samples, expected {width}x{height} = {count}"
+            )
+            raise RecordingError(message)
+    if samples.size and int(samples.max()) > maxval:
+        message = f"{p}: PGM sample {int(samples.max())} exceeds maxval {maxval}"
+        raise RecordingError(message)
+    native = np.uint16 if maxval > 255 else np.uint8
+    return samples.astype(native).reshape(height, width)
+
+
+def read_tiff(path: str | Path) -> npt.NDArray[Any]:
+    """The first image of a TIFF file, as stored (``tifffile``), checked strip by strip.
+
+    Raises :class:`RecordingError` naming the file (and the strip) when the file is not
+    a TIFF, is cut short, or a strip's compressed data does not decode to its size;
+    any warning the decoder logs is an error too.
+    """
+    import logging
+
+    import tifffile
+
+    p = Path(path)
+    warned: list[str] = []
+
+    class _Collect(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            if record.levelno >= logging.WARNING:
+                warned.append(record.getMessage())
+
+    handler = _Collect()
+    logger = logging.getLogger("tifffile")
+    logger.addHandler(handler)
+    try:
+        with tifffile.TiffFile(p) as tif:
+            if len(tif.pages) == 0:
+                message = f"{p}: the TIFF file holds no image"
+                raise RecordingError(message)
+            page = tif.pages.first
+            image = _tiff_page(p, tif, page)
+    except RecordingError:
+        raise
+    except (tifffile.TiffFileError, ValueError, OSError, EOFError, KeyError, IndexError) as exc:
+        message = f"{p}: not a readable TIFF ({type(exc).__name__}: {exc})"
+        raise RecordingError(message) from exc
+    finally:
+        logger.removeHandler(handler)
+    if warned:
+        message = f"{p}: the TIFF decoder reported a problem: {warned[0]}"
+        raise RecordingError(message)
+    return image
+
+
+def _tiff_page(p: Path, tif: Any, page: Any) -> npt.NDArray[Any]:
+    """One TIFF page's pixels, after every strip (or tile) was decompressed and found to
+    hold exactly the bytes the image needs there (``tifffile`` itself would truncate a
+    strip that decodes too long, as libtiff does with a warning)."""
+    import tifffile
+
+    if page.samplesperpixel != 1:
+        message = f"{p}: a depth image must have one channel, this TIFF has {page.samplesperpixel}"
+        raise RecordingError(message)
+    if page.dtype is None:
+        message = f"{p}: TIFF samples of {page.bitspersample} bits (format {page.sampleformat}) are not numbers numpy can hold"
+        raise RecordingError(message)
+    height, width = int(page.imagelength), int(page.imagewidth)
+    itemsize = page.dtype.itemsize
+    if page.is_tiled:
+        tile = int(page.tilelength) * int(page.tilewidth) * itemsize
+        need = [tile] * len(page.dataoffsets)
+    else:
+        rows = int(page.rowsperstrip) or height
+        need = [
+            min(rows, height - k * rows) * width * itemsize for k in range(len(page.dataoffsets))
+        ]
+    compression = int(page.compression)
+    try:
+        decode = tifffile.TIFF.DECOMPRESSORS[compression]
+    except KeyError as exc:
+        message = f"{p}: TIFF compression {compression} cannot be decoded here ({exc})"
+        raise RecordingError(message) from exc
+    fh = tif.filehandle
+    file_size = fh.size
+    fh.seek(0)
+    whole = memoryview(fh.read(file_size))
+    segments = zip(page.dataoffsets, page.databytecounts, need, strict=True)
+    decoded: list[bytes] = []
+    for k, (offset, count, size) in enumerate(segments):
+        if offset + count > file_size:
+            message = (
+                f"{p}: TIFF strip {k} lies past the end of the file "
+                f"(bytes {offset}..{offset + count}, the file has {file_size}): truncated"
+            )
+            raise RecordingError(message)
+        raw = whole[offset : offset + count]
+        if compression == 1:
+            if count < size:
+                message = f"{p}: TIFF strip {k} holds {count} bytes, the image needs {size}"
+                raise RecordingError(message)
+            decoded.append(bytes(raw[:size]))
+            continue
+        try:
+            out = bytes(decode(bytes(raw)))
+        except Exception as exc:  # each codec raises its own exception types
+            message = (
+                f"{p}: TIFF strip {k} is corrupt: its {page.compression.name} data cannot be "
+                f"decompressed ({type(exc).__name__}: {exc})"
+            )
+            raise RecordingError(message) from exc
+        if len(out) != size:
+            message = (
+                f"{p}: TIFF strip {k} is corrupt: its {page.compression.name} data decodes to "
+                f"{len(out)} bytes, the image needs {size} there"
+            )
+            raise RecordingError(message)
+        decoded.append(out)
+    if page.predictor == 1 and page.fillorder == 1 and not page.is_tiled:
+        pixels = np.frombuffer(b"".join(decoded), dtype=page.dtype.newbyteorder(tif.byteorder))
+        return pixels.reshape(height, width).astype(page.dtype.newbyteorder("="), copy=False)
+    return np.asarray(page.asarray())
 
 
 def guess_sensor(width: int, height: int, suffix: str) -> SensorDescription:
@@ -243,5 +431,7 @@ __all__ = [
     "ImageSource",
     "guess_sensor",
     "read_depth_image",
+    "read_pgm",
+    "read_tiff",
     "timestamp_from_name",
 ]

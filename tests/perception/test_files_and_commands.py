@@ -165,6 +165,26 @@ cy = 239.5
             SENSOR.format(extra="", fx="525.0", mount="height = 0.5"),
             r"\[mount\]: unknown field\(s\) \['height'\]",
         ),
+        (
+            SENSOR.format(extra="", fx="525.0\nfz = 1.0", mount="z = 0.5"),
+            r"\[intrinsics\]: unknown field\(s\) \['fz'\]",
+        ),
+        (
+            SENSOR.format(extra="", fx="1e-300", mount="z = 0.5"),
+            r"\[intrinsics\]: Intrinsics.fx must be a finite number >= 1 and <= 1e\+06, got 1e-300",
+        ),
+        (
+            SENSOR.format(extra="", fx="20.0", mount="z = 0.5"),
+            r"\[intrinsics\]: Intrinsics.fx = 20.0 gives a field of view of 172.8 degrees",
+        ),
+        (
+            SENSOR.format(extra="", fx="525.0", mount="z = 1e300"),
+            r"Mount.z \(metres\) must be a finite number >= -100 and <= 100, got 1e\+300",
+        ),
+        (
+            SENSOR.format(extra="max_range = 1e9", fx="525.0", mount="z = 0.5"),
+            r"SensorDescription.max_range \(m\) must be a finite number > 0 and <= 1000",
+        ),
         ("kind = \n", "not valid TOML"),
     ],
 )
@@ -259,9 +279,46 @@ def test_perceive_errors_exit_2_and_leave_an_earlier_output_alone(
         main(["perceive", str(small), "--sensor", str(scene_files["sensor"]), "--json", str(out)])
         == 2
     )
-    assert "320x240 (WxH) but the sensor's intrinsics are for 640x480" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"{small}: the image is 320x240 pixels (WxH) but {scene_files['sensor']}" in err
+    assert "[intrinsics] says 640x480" in err
     assert out.read_text() == '{"earlier": true}\n'
     assert list(tmp_path.glob(".obstacles.json.tmp*")) == []
+
+
+def test_perceive_reads_a_16_bit_pgm_as_the_png_it_was_written_from(
+    scene_files: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    depth = cv2.imread(str(scene_files["png"]), cv2.IMREAD_UNCHANGED)
+    pgm = tmp_path / "frame.pgm"
+    assert cv2.imwrite(str(pgm), depth)
+    assert pgm.read_bytes().startswith(b"P5")
+    sensor = str(scene_files["sensor"])
+    assert main(["perceive", str(pgm), "--sensor", sensor]) == 0
+    from_pgm = json.loads(capsys.readouterr().out)
+    assert main(["perceive", str(scene_files["png"]), "--sensor", sensor]) == 0
+    from_png = json.loads(capsys.readouterr().out)
+    assert from_pgm["obstacles"] == from_png["obstacles"] and len(from_pgm["obstacles"]) == 2
+
+
+def test_perceive_refuses_a_corrupted_packbits_tiff_naming_the_file(
+    scene_files: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import tifffile
+
+    depth = cv2.imread(str(scene_files["png"]), cv2.IMREAD_UNCHANGED)
+    tiff = tmp_path / "frame.tiff"
+    assert cv2.imwrite(str(tiff), depth, [cv2.IMWRITE_TIFF_COMPRESSION, 32773])  # PackBits
+    with tifffile.TiffFile(tiff) as tif:
+        offset = tif.pages.first.dataoffsets[0]
+    data = bytearray(tiff.read_bytes())
+    data[offset] ^= 0x7F  # the first run header of the first strip
+    tiff.write_bytes(bytes(data))
+    assert main(["perceive", str(tiff), "--sensor", str(scene_files["sensor"])]) == 2
+    err = capsys.readouterr().err
+    assert (
+        err.startswith("wallguard perceive: error: ") and f"{tiff}: TIFF strip 0 is corrupt" in err
+    )
 
 
 # -- wallguard bench perception ---------------------------------------------------------

@@ -3,7 +3,7 @@
     wallguard perceive ../shared/data/real/tum_open3d_depth.png --sensor tum.toml
     wallguard perceive scan.pcd --sensor lidar.toml --json obstacles.json
 
-INPUT is a depth image (PNG/TIFF uint16 raw units, or NPY/TIFF float metres) or a
+INPUT is a depth image (PNG/TIFF/PGM uint16 raw units, or NPY/TIFF float metres) or a
 point cloud (.pcd/.ply). The frame runs through the perception pipeline (tracking
 confirms at once: a single frame has no history) and the obstacles, the floor plane and
 the stage timings are printed as JSON, or written atomically to ``--json OUT`` with a
@@ -26,7 +26,7 @@ def register(sub: Any) -> None:
         "perceive",
         help="find the obstacles in one depth image or point cloud (JSON)",
         description=(
-            "Run one frame (a depth image: PNG/TIFF/NPY, or a point cloud: PCD/PLY) through "
+            "Run one frame (a depth image: PNG/TIFF/PGM/NPY, or a point cloud: PCD/PLY) through "
             "the perception pipeline and print the obstacles, the floor plane and the stage "
             "timings as JSON (or write them to --json OUT). The sensor description file says "
             'what the numbers mean and where the sensor sits; with ground = "auto" the floor '
@@ -34,7 +34,7 @@ def register(sub: Any) -> None:
         ),
     )
     parser.add_argument(
-        "input", type=Path, help="depth image (.png/.tif/.tiff/.npy) or cloud (.pcd/.ply)"
+        "input", type=Path, help="depth image (.png/.tif/.tiff/.pgm/.npy) or cloud (.pcd/.ply)"
     )
     parser.add_argument(
         "--sensor", required=True, type=Path, help="sensor description TOML (see the README)"
@@ -64,7 +64,7 @@ def perceive_file(
     import numpy as np
 
     from interfaces.frames import DepthFrame
-    from perception.io import load_frame, load_sensor
+    from perception.io import load_sensor
     from perception.params import PerceptionParams
     from perception.pipeline import Pipeline
 
@@ -72,7 +72,7 @@ def perceive_file(
     params = PerceptionParams.load(params_path) if params_path is not None else PerceptionParams()
     # One frame has no history: report tracks at once.
     params = replace(params, tracking=replace(params.tracking, confirm_frames=1))
-    frame = load_frame(path, sensor, cloud_frame=cloud_frame)  # type: ignore[arg-type]
+    frame = _load_frame(path, sensor, sensor_path, cloud_frame)
     # Load (or compile) the kernels on a blank frame first, so that the reported stage
     # timings are those of a running pipeline, not of its start-up.
     warm = Pipeline(sensor, params)
@@ -101,6 +101,35 @@ def perceive_file(
         "n_valid": result.n_valid,
         "timings_ms": {k: v * 1e3 for k, v in result.timings.items()},
     }
+
+
+def _load_frame(path: Path, sensor: Any, sensor_path: Path, cloud_frame: str) -> Any:
+    """The frame of one file. Depth images go through the strict readers of
+    :mod:`datasets.images` (TIFF and PNG decoding checked, 16-bit PGM); an image whose
+    size differs from the sensor's is refused naming both files."""
+    from datasets.errors import RecordingError
+    from datasets.images import IMAGE_SUFFIXES, read_depth_image
+    from interfaces.frames import DepthFrame
+    from perception.errors import InputFileError
+    from perception.io import load_frame
+
+    if path.suffix.lower() not in IMAGE_SUFFIXES:
+        return load_frame(path, sensor, cloud_frame=cloud_frame)  # type: ignore[arg-type]
+    if sensor.kind != "depth":
+        message = f"{path} is a depth image but {sensor_path} has kind {sensor.kind!r}"
+        raise InputFileError(message)
+    try:
+        depth = read_depth_image(path)
+    except RecordingError as exc:
+        raise InputFileError(str(exc)) from exc
+    intr = sensor.intrinsics
+    if intr is not None and depth.shape != (intr.height, intr.width):
+        message = (
+            f"{path}: the image is {depth.shape[1]}x{depth.shape[0]} pixels (WxH) but "
+            f"{sensor_path} [intrinsics] says {intr.width}x{intr.height}"
+        )
+        raise InputFileError(message)
+    return DepthFrame(0.0, depth, sensor, meta={"file": str(path)})
 
 
 def run(args: argparse.Namespace) -> int:
