@@ -44,7 +44,7 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass
-from typing import Any, BinaryIO
+from typing import IO, Any
 
 from robot.create2.driver import Create2Driver, DriverConfig, DriverStats
 from robot.create2.odometry import OdometryEstimate
@@ -121,7 +121,7 @@ class DriverSnapshot:
 # -- framing -----------------------------------------------------------------------------
 
 
-def _send(stream: BinaryIO, message: Any) -> None:
+def _send(stream: IO[bytes], message: Any) -> None:
     data = pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
     stream.write(struct.pack(">I", len(data)) + data)
     stream.flush()
@@ -189,7 +189,7 @@ def _leave(driver: Create2Driver | None, why: str) -> None:
     )
 
 
-def serve(stdin_fd: int, stdout: BinaryIO) -> int:
+def serve(stdin_fd: int, stdout: IO[bytes]) -> int:
     """The supervisor's loop (``python -m robot.create2.supervisor``); its exit status."""
     terminate: list[str] = []
 

@@ -1,9 +1,11 @@
-"""The operator's nominal velocity: goal, constant, and arrow keys on a terminal."""
+"""The operator's nominal velocity: goal, constant, and arrow keys on a terminal (a dead-man
+input with a watchdog)."""
 
 from __future__ import annotations
 
 import math
 import os
+import threading
 import time
 
 import numpy as np
@@ -15,6 +17,7 @@ from interfaces.errors import ValidationError
 from wallguard.runtime.operators import (
     ConstantOperator,
     GoalOperator,
+    InputWatchdog,
     Intent,
     KeyboardOperator,
     KeyboardSettings,
@@ -106,34 +109,108 @@ def test_arbitrary_bytes_never_break_the_parser_and_splitting_does_not_matter(da
     assert split == whole
 
 
-def test_intent_speed_steps_are_clamped_and_turns_rotate_the_heading():
-    intent = Intent(KeyboardSettings(speed_step=0.1, max_speed=0.25, turn_step=math.pi / 2))
-    intent.apply(["up"] * 5)
-    assert intent.speed == pytest.approx(0.25)
-    intent.apply(["left"])
-    v = intent.velocity((0.0, 0.0, 0.0))
-    assert v == pytest.approx([0.0, 0.25], abs=1e-12)
-    intent.apply(["stop"])
-    assert intent.velocity((0.0, 0.0, 0.0)) == pytest.approx([0.0, 0.0])
+def test_a_held_arrow_drives_at_the_speed_setting_and_plus_minus_change_it():
+    intent = Intent(KeyboardSettings(speed=0.2, speed_step=0.1, max_speed=0.25))
+    intent.apply(["up"], now=0.0)
+    assert intent.velocity((0.0, 0.0, 0.0), now=0.1) == pytest.approx([0.2, 0.0])
+    intent.apply(["faster"] * 5, now=0.2)  # the setting is clamped to max_speed
+    assert intent.velocity((0.0, 0.0, 0.0), now=0.3) == pytest.approx([0.25, 0.0])
+    intent.apply(["down"], now=0.4)
+    assert intent.velocity((0.0, 0.0, 0.0), now=0.5) == pytest.approx([-0.25, 0.0])
+    intent.apply(["stop"], now=0.6)
+    assert intent.velocity((0.0, 0.0, 0.0), now=0.7) == pytest.approx([0.0, 0.0])
+
+
+def test_turn_keys_rotate_the_intended_heading():
+    intent = Intent(KeyboardSettings(speed=0.2, turn_step=math.pi / 2))
+    intent.apply(["up", "left"], now=0.0)
+    assert intent.velocity((0.0, 0.0, 0.0), now=0.1) == pytest.approx([0.0, 0.2], abs=1e-12)
+
+
+def test_keys_are_a_dead_man_input_no_key_within_the_timeout_means_no_intent():
+    intent = Intent(KeyboardSettings(speed=0.3, hold_timeout=0.5))
+    intent.apply(["up"], now=10.0)
+    assert intent.velocity((0.0, 0.0, 0.0), now=10.4) == pytest.approx([0.3, 0.0])
+    # key repeat keeps it alive ...
+    for k in range(1, 20):
+        intent.apply(["up"], now=10.0 + 0.04 * k)
+    assert intent.velocity((0.0, 0.0, 0.0), now=11.2) == pytest.approx([0.3, 0.0])
+    # ... releasing the key ends it, and it stays ended until a key asks again
+    assert intent.velocity((0.0, 0.0, 0.0), now=11.3) == pytest.approx([0.0, 0.0])
+    intent.apply(["left"], now=11.4)
+    assert intent.velocity((0.0, 0.0, 0.0), now=11.5) == pytest.approx([0.0, 0.0])
+
+
+def test_the_watchdog_names_a_timeout_a_fault_and_a_dead_reader_thread():
+    watchdog = InputWatchdog(timeout=0.3, clock=lambda: 5.0)
+    watchdog.fresh(now=5.0)
+    assert watchdog.problem(now=5.2) is None
+    assert "no fresh input" in watchdog.problem(now=5.5)
+    thread = threading.Thread(target=lambda: None)
+    thread.start()
+    thread.join()
+    watchdog.thread = thread
+    assert watchdog.problem(now=5.1) == "the input reader thread died"
+    watchdog.fail("the terminal closed")
+    watchdog.fail("a later reason")
+    assert watchdog.problem(now=5.1) == "the terminal closed"
+
+
+def _wait_for(predicate, timeout: float = 3.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.01)
+    return predicate()
 
 
 def test_keyboard_operator_reads_arrow_keys_from_a_terminal():
     master, slave = os.openpty()
-    op = KeyboardOperator(fd=slave, settings=KeyboardSettings(speed_step=0.1))
+    op = KeyboardOperator(fd=slave, settings=KeyboardSettings(speed=0.2, hold_timeout=0.3))
     try:
         assert op.nominal(0.0, (0.0, 0.0, 0.0)) == pytest.approx([0.0, 0.0])
-        os.write(master, b"\x1b[A\x1b[A")
-        deadline = time.monotonic() + 2.0
-        while time.monotonic() < deadline and op.intent.speed < 0.2 - 1e-9:
-            time.sleep(0.01)
+        os.write(master, b"\x1b[A")
+        assert _wait_for(lambda: op.intent.speed > 0.1)
         assert op.nominal(0.0, (0.0, 0.0, 0.0)) == pytest.approx([0.2, 0.0])
+        # no key repeat: the intent ends by itself
+        assert _wait_for(lambda: not op.nominal(0.0, (0.0, 0.0, 0.0)).any())
         os.write(master, b"q")
-        deadline = time.monotonic() + 2.0
-        while time.monotonic() < deadline and not op.finished:
-            time.sleep(0.01)
-        assert op.finished
+        assert _wait_for(lambda: op.finished)
         assert np.allclose(op.nominal(0.0, (0.0, 0.0, 0.0)), 0.0)
+        assert op.fault is None
     finally:
         op.close()
         os.close(master)
         os.close(slave)
+
+
+def test_a_lost_terminal_stops_the_intent_ends_the_run_and_closing_does_not_crash():
+    master, slave = os.openpty()
+    op = KeyboardOperator(fd=slave, settings=KeyboardSettings(speed=0.2, hold_timeout=5.0))
+    try:
+        os.write(master, b"\x1b[A")
+        assert _wait_for(lambda: op.intent.speed > 0.1)
+        os.close(master)  # the terminal window closes, the SSH link drops
+        assert _wait_for(lambda: op.fault is not None)
+        assert "terminal" in op.fault
+        assert op.finished
+        assert np.allclose(op.nominal(0.0, (0.0, 0.0, 0.0)), 0.0)
+    finally:
+        op.close()  # restoring a terminal that is gone must not raise termios.error
+        os.close(slave)
+
+
+def test_keys_from_something_that_is_not_a_terminal_are_refused():
+    read_end, write_end = os.pipe()
+    try:
+        with pytest.raises(OperatorError, match="not one"):
+            KeyboardOperator(fd=read_end)
+    finally:
+        os.close(read_end)
+        os.close(write_end)
+
+
+def test_the_hold_timeout_of_keys_is_checked():
+    with pytest.raises(OperatorError, match="hold timeout"):
+        operator_from_spec("keys:1e9")
