@@ -1,6 +1,9 @@
 """Synthetic sequences: a scene rendered along a trajectory, with noise and ground truth.
 
-:func:`render_frames` yields, per robot state, the exact render, the sensor-like frame
+:func:`sense_depth` is what a depth camera delivers at one robot pose (the exact render
+and the preset's noise model applied; :func:`raw_depth` quantises it to the camera's
+integer units): :func:`render_frames` and the application's live synthetic camera both
+go through it. :func:`render_frames` yields, per robot state, the exact render, the sensor-like frame
 (the preset's noise model applied with one seeded generator, so a seed reproduces a
 sequence exactly) and the frame's ground truth. :func:`write_sequence` stores them in
 the TUM layout (:mod:`datasets.tum`); :class:`RenderedSource` reads them as frames
@@ -16,13 +19,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from datasets.errors import RenderError
 from datasets.reader import FrameSource
 from datasets.render import DepthRender, ScanRender, SceneRenderer
 from datasets.sensor_models import DepthNoise, ScanNoise, SensorPreset, noise_to_dict
 from datasets.truth import FrameTruth, GroundTruth
-from datasets.tum import SequenceWriter
+from datasets.tum import SequenceWriter, depth_to_raw
 from interfaces.frames import DepthFrame, Frame, ScanFrame
 from interfaces.scene import Scene
 from interfaces.sensor import SensorDescription
@@ -47,6 +51,42 @@ class RenderedFrame:
     truth: FrameTruth
 
 
+def sense_depth(
+    renderer: SceneRenderer,
+    sensor: SensorDescription,
+    noise: DepthNoise,
+    state: RobotState,
+    rng: np.random.Generator,
+) -> tuple[DepthRender, npt.NDArray[np.float32]]:
+    """What a depth camera on the robot at ``state`` delivers: the exact render and the
+    sensor-like image.
+
+    The noise model is applied with ``rng`` (``DepthNoise()`` applies only the range
+    limits); incidence cosines are rendered only when the model's grazing-angle holes
+    need them. Returns the exact :class:`DepthRender` (labels, optical2world) and the
+    (H, W) float32 depth in metres, 0 = no data; :func:`raw_depth` turns it into the
+    camera's integer units.
+    """
+    need_cos = noise.grazing_start < math.pi / 2
+    exact = renderer.depth(sensor, state, incidence=need_cos)
+    depth = noise.apply(exact.depth, sensor, rng, exact.incidence_cos if need_cos else None)
+    return exact, depth
+
+
+def raw_depth(depth: npt.NDArray[np.float32], sensor: SensorDescription) -> npt.NDArray[np.uint16]:
+    """(H, W) metres -> uint16 raw units of ``sensor`` (``depth_scale`` per metre, rounded;
+    no data and depths beyond the 16-bit range are 0), as a camera or a PNG holds them."""
+    return depth_to_raw(depth, sensor.depth_scale)
+
+
+def check_seed(seed: object) -> int:
+    """``seed`` as an int for ``np.random.default_rng``, or :class:`RenderError`."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        message = f"the noise seed must be an integer >= 0, got {seed!r}"
+        raise RenderError(message)
+    return int(seed)
+
+
 def render_frames(
     scene: Scene,
     preset: SensorPreset,
@@ -64,17 +104,13 @@ def render_frames(
         raise RenderError(message)
     renderer = renderer or SceneRenderer(scene)
     truth = GroundTruth(scene)
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(check_seed(seed))
     noise = preset.noise
     for index, state in enumerate(trajectory):
         meta: dict[str, Any] = {"source": "render", "scene": scene.name}
         if sensor.kind == "depth":
             assert isinstance(noise, DepthNoise)
-            need_cos = noise.grazing_start < math.pi / 2
-            exact_depth = renderer.depth(sensor, state, incidence=need_cos)
-            depth = noise.apply(
-                exact_depth.depth, sensor, rng, exact_depth.incidence_cos if need_cos else None
-            )
+            exact_depth, depth = sense_depth(renderer, sensor, noise, state, rng)
             meta["optical2world"] = exact_depth.optical2world
             frame_truth = truth.frame(state, index, exact_depth.labels)
             meta["truth"] = frame_truth
@@ -199,4 +235,12 @@ class RenderedSource(FrameSource):
             yield rendered.frame
 
 
-__all__ = ["RenderedFrame", "RenderedSource", "render_frames", "write_sequence"]
+__all__ = [
+    "RenderedFrame",
+    "RenderedSource",
+    "check_seed",
+    "raw_depth",
+    "render_frames",
+    "sense_depth",
+    "write_sequence",
+]

@@ -14,6 +14,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from wallguard.arguments import MAX_DURATION_S, MAX_FPS, number, output_folder, seed
+
 
 def register(sub: Any) -> None:
     parser = sub.add_parser(
@@ -29,7 +31,9 @@ def register(sub: Any) -> None:
     parser.add_argument(
         "scene", help="scene file (.toml/.json) or shipped scene name (e.g. office)"
     )
-    parser.add_argument("--out", required=True, type=Path, help="the sequence folder to create")
+    parser.add_argument(
+        "--out", required=True, type=output_folder, help="the sequence folder to create"
+    )
     parser.add_argument(
         "--sensor",
         default="kinect",
@@ -46,13 +50,23 @@ def register(sub: Any) -> None:
     parser.add_argument(
         "--stationary", action="store_true", help="keep the robot at its start pose"
     )
-    parser.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
+    parser.add_argument(
+        "--fps",
+        type=number(0.0, MAX_FPS, low_open=True, unit="frames/s"),
+        default=30.0,
+        help=f"frames per second, at most {MAX_FPS:g} (default 30)",
+    )
     parser.add_argument(
         "--duration",
-        type=float,
-        help="seconds to render (default: the trajectory's span, or the scene's duration; 1 s stationary)",
+        type=number(0.0, MAX_DURATION_S, low_open=True, unit="s"),
+        help=(
+            "seconds to render, at most an hour (default: the trajectory's span, or the "
+            "scene's duration; 1 s stationary)"
+        ),
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
+    parser.add_argument(
+        "--seed", type=seed, default=0, help="seed of the sensor noise, >= 0 (default 0)"
+    )
     parser.add_argument("--no-noise", action="store_true", help="exact depth (range limits only)")
     parser.add_argument("--force", action="store_true", help="replace an existing --out folder")
     parser.set_defaults(handler=run)
@@ -72,27 +86,30 @@ def run(args: argparse.Namespace) -> int:
         stationary_trajectory,
         straight_trajectory,
     )
+    from wallguard.arguments import frame_count
 
+    if args.trajectory is not None and args.stationary:
+        message = "give either --trajectory or --stationary, not both"
+        raise RenderError(message)
     scene = load_scene(args.scene)
     preset = load_preset(args.sensor)
     if args.no_noise:
         preset = preset.ideal()
-    if args.duration is not None and not args.duration > 0:
-        message = f"--duration must be > 0 s, got {args.duration!r}"
-        raise RenderError(message)
-    if args.trajectory is not None and args.stationary:
-        message = "give either --trajectory or --stationary, not both"
-        raise RenderError(message)
+    # Every frame count is checked before the first frame is made.
     if args.trajectory is not None:
         states = read_trajectory_csv(args.trajectory)
         start = states[0].t
         end = states[-1].t if args.duration is None else min(states[-1].t, start + args.duration)
+        frame_count(end - start, args.fps, f"{args.trajectory}: the trajectory's span")
         trajectory = resample(states, frame_times(start, end, args.fps))
         origin = str(args.trajectory.resolve())
     elif args.stationary:
+        frame_count(args.duration or 1.0, args.fps, "--duration")
         trajectory = stationary_trajectory(scene, args.fps, args.duration or 1.0)
         origin = "stationary"
     else:
+        where = "--duration" if args.duration is not None else f"{scene.source}: duration"
+        frame_count(args.duration or scene.duration, args.fps, where)
         trajectory = straight_trajectory(scene, args.fps, args.duration)
         origin = "straight"
     started = time.perf_counter()

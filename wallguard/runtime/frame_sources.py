@@ -109,7 +109,19 @@ class SceneCamera:
     ) -> None:
         from datasets.render import SceneRenderer
         from datasets.sensor_models import DepthNoise, load_preset
+        from interfaces.validation import check_integer
+        from wallguard.arguments import MAX_SEED, MAX_SIDE, MIN_SIDE
 
+        for name, side in (("width", width), ("height", height)):
+            if side is not None:
+                check_integer(
+                    f"synthetic camera: {name} (pixels)",
+                    side,
+                    low=MIN_SIDE,
+                    high=MAX_SIDE,
+                    error=SourceError,
+                )
+        check_integer("synthetic camera: seed", seed, low=0, high=MAX_SEED, error=SourceError)
         if isinstance(sensor, SensorDescription):
             description, model = sensor, None
         else:
@@ -127,25 +139,15 @@ class SceneCamera:
         self._raycaster = SceneRenderer(scene)
 
     def frame(self, pose: Pose, t: float, index: int) -> DepthFrame:
+        from datasets.sensor_models import DepthNoise
+        from datasets.synthetic import raw_depth, sense_depth
         from interfaces.state import RobotState
 
         sensor = self.sensor
-        render = self._raycaster.depth(
-            sensor,
-            RobotState(t=t, x=pose[0], y=pose[1], theta=pose[2]),
-            incidence=self.noise is not None,
-        )
-        if self.noise is not None:
-            z = self.noise.apply(render.depth, sensor, self.rng, render.incidence_cos)
-        else:
-            z = render.depth.copy()
-            z[(z < sensor.min_range) | (z > sensor.max_range)] = 0.0
-        if self.raw:
-            depth = np.clip(np.rint(z * sensor.depth_scale), 0, np.iinfo(np.uint16).max).astype(
-                np.uint16
-            )
-        else:
-            depth = z.astype(np.float32)
+        state = RobotState(t=t, x=pose[0], y=pose[1], theta=pose[2])
+        noise = self.noise if self.noise is not None else DepthNoise()
+        render, z = sense_depth(self._raycaster, sensor, noise, state, self.rng)
+        depth = raw_depth(z, sensor) if self.raw else z
         return DepthFrame(
             timestamp=t,
             depth=depth,
