@@ -23,7 +23,7 @@ Finally |X'_v| is limited to the robot's speed limit, keeping the direction.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import numpy.typing as npt
@@ -72,6 +72,8 @@ class CorrectionResult:
         forces: the per-obstacle / per-layer breakdown.
         acceleration: (2,) (X'_v,k+1 - X'_v,k) / h, m/s^2.
         saturated: whether the speed limit cut the commanded speed.
+        profile: (n, 2) m/s, X'_v after each sub-step of :meth:`ImpedanceController.step`
+            (each held for an equal share of its ``dt``), or None for a single step.
     """
 
     state: CorrectionState
@@ -80,6 +82,7 @@ class CorrectionResult:
     forces: Forces
     acceleration: FloatArray
     saturated: bool
+    profile: FloatArray | None = None
 
 
 def correct_velocity(
@@ -245,6 +248,14 @@ class ImpedanceController:
     Inputs are in a non-rotating frame (world or odometry); a caller that perceives
     obstacles in the robot base frame rotates them (and their velocities) by the
     robot's heading first.
+
+    Args:
+        params: the model.
+        initial_velocity: (2,) m/s, the robot's velocity before the first step.
+        speed_limit: m/s, the largest commanded speed.
+        substep: the longest model step, seconds (default :func:`stable_substep`).
+        compiled: run the sub-steps in the compiled kernel (:mod:`avoidance.kernels`);
+            False runs :func:`correct_velocity` per sub-step (the numpy reference).
     """
 
     def __init__(
@@ -253,11 +264,30 @@ class ImpedanceController:
         initial_velocity: npt.ArrayLike = (0.0, 0.0),
         speed_limit: float = math.inf,
         substep: float | None = None,
+        *,
+        compiled: bool = True,
     ) -> None:
         self.params = params
         self.speed_limit = speed_limit
         self.substep = stable_substep(params) if substep is None else substep
+        if not (math.isfinite(self.substep) and self.substep > 0):
+            message = f"ImpedanceController.substep must be a finite number > 0 (seconds), got {substep!r}"
+            raise ValueError(message)
+        self.compiled = compiled
         self.state = CorrectionState.moving_at(initial_velocity)
+        layers = params.layers
+        self._radii = np.asarray(params.radii, dtype=np.float64)
+        self._layer_mass = np.array([layer.mass for layer in layers], dtype=np.float64).reshape(
+            -1, 2
+        )
+        self._layer_damping = np.array(
+            [layer.damping for layer in layers], dtype=np.float64
+        ).reshape(-1, 2)
+        self._layer_stiffness = np.array(
+            [layer.stiffness for layer in layers], dtype=np.float64
+        ).reshape(-1, 2)
+        r = params.robot
+        self._robot = np.array([r.mass, r.damping, r.stiffness], dtype=np.float64).reshape(3, 2)
 
     def reset(self, velocity: npt.ArrayLike = (0.0, 0.0)) -> None:
         """Forget the past: the robot moves at ``velocity`` (2,) m/s."""
@@ -275,18 +305,28 @@ class ImpedanceController:
     ) -> CorrectionResult:
         """Advance by ``dt`` seconds, in sub-steps of at most ``substep`` seconds (default
         :func:`stable_substep`) with the robot and obstacles moving at their velocities in
-        between (a tick of a 15 Hz camera is longer than the stiff wall allows)."""
+        between (a tick of a 15 Hz camera is longer than the stiff wall allows).
+
+        The result is the last sub-step's, with ``profile`` the velocity after each
+        sub-step ((n, 2) m/s, each held for ``dt / n`` seconds: the path a robot that
+        moves exactly at X'_v follows, as the model assumed it would)."""
+        if not (dt > 0 and math.isfinite(dt)):
+            message = f"dt must be a finite number > 0 (seconds), got {dt!r}"
+            raise ValueError(message)
         x_e = np.asarray(robot_position, dtype=np.float64).reshape(2).copy()
         x_o = np.asarray(obstacle_positions, dtype=np.float64).reshape(-1, 2).copy()
         v_o = (
             np.zeros_like(x_o)
             if obstacle_velocities is None
-            else np.asarray(obstacle_velocities, dtype=np.float64).reshape(-1, 2)
+            else np.ascontiguousarray(obstacle_velocities, dtype=np.float64).reshape(-1, 2)
         )
         n_sub = max(1, math.ceil(dt / self.substep - 1e-9))
         h = dt / n_sub
+        if self.compiled:
+            return self._step_compiled(x_e, x_o, v_o, nominal_velocity, external_force, h, n_sub)
         result: CorrectionResult | None = None
-        for _ in range(n_sub):
+        profile = np.empty((n_sub, 2))
+        for k in range(n_sub):
             result = correct_velocity(
                 self.params,
                 self.state,
@@ -299,7 +339,78 @@ class ImpedanceController:
                 speed_limit=self.speed_limit,
             )
             self.state = result.state
+            profile[k] = result.velocity
             x_e = x_e + h * result.velocity
             x_o = x_o + h * v_o
         assert result is not None
-        return result
+        return replace(result, profile=profile)
+
+    def _step_compiled(
+        self,
+        x_e: FloatArray,
+        x_o: FloatArray,
+        v_o: FloatArray,
+        nominal_velocity: npt.ArrayLike,
+        external_force: npt.ArrayLike,
+        h: float,
+        n_sub: int,
+    ) -> CorrectionResult:
+        from avoidance.kernels import substeps
+
+        p = len(x_o)
+        n_layers = len(self._radii)
+        s = self.state
+        state = np.array([*s.velocity, *s.increment, *s.displacement], dtype=np.float64)
+        profile = np.empty((n_sub, 2))
+        per_obstacle = np.zeros((p, 2))
+        per_layer = np.zeros((n_layers, 2))
+        layer = np.full(p, -1, dtype=np.int64)
+        penetration = np.zeros(p)
+        out = np.zeros(7)
+        substeps(
+            self._radii,
+            self._layer_mass,
+            self._layer_damping,
+            self._layer_stiffness,
+            self.params.layering == "cumulative",
+            self.params.damping_mode == "approach",
+            float(self.params.max_penetration_rate),
+            self._robot,
+            float(self.speed_limit),
+            state,
+            x_e,
+            np.ascontiguousarray(x_o),
+            v_o,
+            np.asarray(nominal_velocity, dtype=np.float64).reshape(2),
+            np.asarray(external_force, dtype=np.float64).reshape(2),
+            float(h),
+            int(n_sub),
+            profile,
+            per_obstacle,
+            per_layer,
+            layer,
+            penetration,
+            out,
+        )
+        self.state = CorrectionState(
+            velocity=(float(state[0]), float(state[1])),
+            increment=(float(state[2]), float(state[3])),
+            displacement=(float(state[4]), float(state[5])),
+        )
+        total = out[0:2].copy()
+        forces = Forces(
+            per_obstacle=per_obstacle,
+            per_layer=per_layer,
+            total=total,
+            layer=layer,
+            penetration=penetration,
+        )
+        return CorrectionResult(
+            state=self.state,
+            velocity=profile[-1].copy(),
+            force=total,
+            forces=forces,
+            acceleration=out[2:4].copy(),
+            saturated=bool(out[4]),
+            profile=profile,
+        )

@@ -11,23 +11,25 @@ differ:
 
 :meth:`Loop.tick` handles one frame: it reads the robot's pose, perceives the frame's
 obstacles (robot base frame), moves them into the non-rotating odometry frame the model
-works in, asks the operator for the nominal velocity, steps the impedance model by the
-time since the previous frame, turns the corrected velocity into wheel speeds with the
-paper's tracker (eqs. 11-13), writes them to the robot, and stamps every stage
-(:class:`~wallguard.runtime.stamps.FrameTimes`). Sinks (file writers, the rerun logger) receive
-each :class:`Tick`.
+works in, asks the operator for the nominal velocity (clipped to the speed limit), steps
+the impedance model by the time since the previous frame (in sub-steps), lets the
+optional velocity guard (the safety layer, :mod:`avoidance.safety.contract`) bound the
+result, turns it into wheel speeds with the paper's tracker (eqs. 11-13) - or hands a
+holonomic back-end (the paper's point mass) the model's sub-step velocities - writes
+them to the robot, and stamps every stage (:class:`~wallguard.runtime.stamps.FrameTimes`).
+Sinks (file writers, the rerun logger) receive each :class:`Tick`.
 
-:func:`run_live` drives the loop in (real or virtual) time with the safety stops;
-:func:`run_frames` drives it over a finite recording as fast as it can.
+:func:`run_live` drives the loop in (real or virtual) time with the safety stops; every
+run (``wallguard sim``, ``paper``, ``live``, ``process``) goes through it.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -40,6 +42,9 @@ from robot.tracker import Tracker, TrackerParams
 from wallguard.runtime.operators import Operator
 from wallguard.runtime.stamps import FrameTimes
 
+if TYPE_CHECKING:
+    from avoidance.safety.contract import VelocityGuard
+
 FloatArray = npt.NDArray[np.float64]
 Pose = tuple[float, float, float]
 
@@ -49,16 +54,6 @@ class LoopError(WallGuardError):
 
 
 # -- what the loop talks to --------------------------------------------------------------
-
-
-class PerceptionResultLike(Protocol):
-    """What the loop reads from a perception result (``perception.PerceptionResult``)."""
-
-    @property
-    def obstacles(self) -> Sequence[Obstacle]: ...
-
-    @property
-    def timings(self) -> Mapping[str, float]: ...
 
 
 class Perceiver(Protocol):
@@ -82,13 +77,19 @@ class Perceived:
         raw: the perceiver's own result (``perception.PerceptionResult``), or None.
         remembered: ids of the obstacles reported from perception's memory (out of the
             sensor's view now, seen within ``memory_s``).
+        hazards_world: (H, 2) metres, odometry frame: detections that are not confirmed
+            tracks yet (for the velocity guard's braking only; empty by default).
+        nearest_base: (P, 2) metres, base frame: each obstacle's X_o as one array, when
+            the perceiver has it so (the oracle); None: read from ``obstacles``.
     """
 
-    obstacles: tuple[Obstacle, ...]
+    obstacles: Sequence[Obstacle]
     velocities_world: FloatArray
     timings: Mapping[str, float] = field(default_factory=dict)
     raw: Any = None
     remembered: frozenset[int] = frozenset()
+    hazards_world: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+    nearest_base: FloatArray | None = None
 
     @property
     def points_base(self) -> FloatArray | None:
@@ -131,6 +132,20 @@ class RobotLinkError(WallGuardError):
 
 class RobotSafetyStop(WallGuardError):
     """The robot stopped itself on a hazard (bump, cliff, wheel drop) and refuses motion."""
+
+
+class HolonomicBackend(Protocol):
+    """A back-end that moves at a commanded velocity with no wheels (the paper's point
+    mass): it has ``holonomic = True`` and, instead of wheel speeds, takes the model's
+    sub-step velocities."""
+
+    holonomic: bool
+
+    def drive_velocity(self, profile: FloatArray, step: float, intent: FloatArray) -> None:
+        """Move at ``profile[k]`` ((n, 2) m/s, odometry frame) for ``step`` seconds each,
+        from the current clock time on, then hold the last; ``intent`` (2,) m/s is the
+        operator's velocity (a base without a heading of its own faces it)."""
+        ...
 
 
 class Sink(Protocol):
@@ -194,11 +209,14 @@ class Tick:
         obstacles_world: (P, 2) metres, X_o in the odometry frame.
         velocities_world: (P, 2) m/s, obstacle velocities in the odometry frame.
         layers: (P,) the layer acting on each obstacle (0 = outermost), -1 outside all.
-        nominal: (2,) X'_e, m/s, odometry frame.
-        velocity: (2,) X'_v, the corrected velocity, m/s, odometry frame.
+        nominal: (2,) X'_e, m/s, odometry frame: the operator's command, clipped to the
+            loop's speed limit.
+        velocity: (2,) m/s, odometry frame: what the robot was commanded (the guard's
+            decision, or X'_v without a guard).
         force: (2,) F_o, newtons, odometry frame.
         layer_forces: (I, 2) newtons per layer.
-        wheels: (left, right) m/s as written to the robot.
+        wheels: (left, right) m/s as written to the robot ((0, 0) for a holonomic
+            back-end, which takes velocities).
         saturated: whether the speed limit cut the corrected speed.
         times: the frame's monotonic timestamps.
         frame: the frame itself (for loggers), or None.
@@ -206,6 +224,12 @@ class Tick:
         state: "run", or "resume" while the loop waits for the sensor to settle after a stall.
         true_pose: where the robot really was (simulation, the emulator's ground truth),
             or None when only odometry is known.
+        model_velocity: (2,) X'_v, the impedance model's corrected velocity, m/s (None:
+            the same as ``velocity``).
+        nominal_clipped: the operator asked for more than the speed limit.
+        emergency: the guard braked harder than its comfort limits this period.
+        limited: the guard changed the model's velocity.
+        guard_reason: the guard's binding rule ("free", "stop-distance", ...), or "off".
     """
 
     index: int
@@ -213,7 +237,7 @@ class Tick:
     t: float
     dt: float
     pose: Pose
-    obstacles: tuple[Obstacle, ...]
+    obstacles: Sequence[Obstacle]
     obstacles_world: FloatArray
     velocities_world: FloatArray
     layers: npt.NDArray[np.int64]
@@ -228,10 +252,15 @@ class Tick:
     perceived: Perceived
     state: str = "run"
     true_pose: Pose | None = None
+    model_velocity: FloatArray | None = None
+    nominal_clipped: bool = False
+    emergency: bool = False
+    limited: bool = False
+    guard_reason: str = "off"
 
     @property
     def speed(self) -> float:
-        """|X'_v|, m/s."""
+        """|commanded velocity|, m/s."""
         return float(np.hypot(*self.velocity))
 
 
@@ -269,6 +298,12 @@ class Loop:
         settings: the loop's own settings.
         sinks: each receives every tick.
         clock: monotonic seconds for the latency stamps.
+        substep: the model's longest sub-step, seconds (default: the walls' own,
+            ``avoidance.stable_substep``); the paper's runs use 1 ms.
+        guard: the velocity guard between the model and the robot (the safety layer),
+            called once per frame; None: the model's velocity goes to the robot.
+        virtual_time: the run is simulated (a virtual clock): the guard's latency is
+            the frame period alone (no real processing time passes in simulated time).
     """
 
     def __init__(
@@ -282,6 +317,9 @@ class Loop:
         settings: LoopParams | None = None,
         sinks: Iterable[Sink] = (),
         clock: Callable[[], float] = time.monotonic,
+        substep: float | None = None,
+        guard: VelocityGuard | None = None,
+        virtual_time: bool = False,
     ) -> None:
         self.perceiver = perceiver
         self.params = params
@@ -294,7 +332,12 @@ class Loop:
             else TrackerParams(max_wheel_speed=max(self.settings.speed_limit, 0.05))
         )
         self.tracker = Tracker(tracker_params)
-        self.controller = ImpedanceController(params, speed_limit=self.settings.speed_limit)
+        self.controller = ImpedanceController(
+            params, speed_limit=self.settings.speed_limit, substep=substep
+        )
+        self.guard = guard
+        self.virtual_time = virtual_time
+        self.holonomic = bool(getattr(robot, "holonomic", False))
         self.sinks = list(sinks)
         self.clock = clock
         self.previous_timestamp: float | None = None
@@ -312,6 +355,7 @@ class Loop:
             "robot": self.robot,
             "controller": self.controller,
             "tracker": self.tracker,
+            "guard": self.guard,
             "operator": self.operator,
             "previous_timestamp": self.previous_timestamp,
             "first_timestamp": self.first_timestamp,
@@ -325,6 +369,7 @@ class Loop:
         self.robot = checkpoint["robot"]
         self.controller = checkpoint["controller"]
         self.tracker = checkpoint["tracker"]
+        self.guard = checkpoint.get("guard", self.guard)
         self.operator = checkpoint["operator"]
         self.previous_timestamp = checkpoint["previous_timestamp"]
         self.first_timestamp = checkpoint["first_timestamp"]
@@ -336,6 +381,8 @@ class Loop:
         self.robot.stop()
         self.tracker.reset()
         self.controller.reset((0.0, 0.0))
+        if self.guard is not None:
+            self.guard.reset((0.0, 0.0))
         self._settling = self.settings.resume_frames
         self.previous_timestamp = None
 
@@ -360,18 +407,58 @@ class Loop:
             dt = min(dt, self.settings.max_step)
         self.previous_timestamp = frame.timestamp
 
-        nearest_base = np.array([o.nearest for o in perceived.obstacles], dtype=np.float64).reshape(
-            -1, 2
-        )
+        nearest_base = (
+            perceived.nearest_base
+            if perceived.nearest_base is not None
+            else np.array([o.nearest for o in perceived.obstacles], dtype=np.float64)
+        ).reshape(-1, 2)
         obstacles_world = base_to_world(pose, nearest_base)
         velocities_world = np.asarray(perceived.velocities_world, dtype=np.float64).reshape(-1, 2)
         position = np.array(pose[:2], dtype=np.float64)
         nominal = np.asarray(
             self.operator.nominal(frame.timestamp, pose), dtype=np.float64
         ).reshape(2)
+        # the operator never asks the model for more than the robot may do
+        limit = self.settings.speed_limit
+        asked = math.hypot(float(nominal[0]), float(nominal[1]))
+        nominal_clipped = asked > limit
+        if nominal_clipped:
+            nominal = nominal * (limit / asked)
+        if not np.all(np.isfinite(nominal)):
+            message = f"the operator's nominal velocity is not finite: {nominal.tolist()}"
+            raise LoopError(message)
         result = self.controller.step(
             position, obstacles_world, nominal, dt, obstacle_velocities=velocities_world
         )
+        model_velocity = np.asarray(result.velocity, dtype=np.float64).copy()
+        velocity = model_velocity
+        profile = result.profile
+        emergency = False
+        limited = False
+        reason = "off"
+        if self.guard is not None:
+            from avoidance.safety.contract import SafetyRequest
+
+            age = 0.0 if self.virtual_time else max(0.0, self.clock() - arrival)
+            decision = self.guard.step(
+                SafetyRequest(
+                    dt=dt,
+                    pose=pose,
+                    operator_velocity=nominal.copy(),
+                    model_velocity=model_velocity.copy(),
+                    obstacles_world=obstacles_world,
+                    hazards_world=np.asarray(perceived.hazards_world, dtype=np.float64).reshape(
+                        -1, 2
+                    ),
+                    latency=age + self.settings.frame_period,
+                )
+            )
+            velocity = np.asarray(decision.velocity, dtype=np.float64).reshape(2).copy()
+            emergency = bool(decision.emergency)
+            limited = bool(decision.limited) or not np.array_equal(velocity, model_velocity)
+            reason = str(decision.reason)
+            if limited:
+                profile = None  # the robot holds the guard's velocity, not the model's path
         force_done = self.clock()
 
         state = "run"
@@ -381,11 +468,21 @@ class Loop:
             self._settling -= 1
             state = "resume"
             wheels = (0.0, 0.0)
+            velocity = np.zeros(2)
             self.controller.reset((0.0, 0.0))
+            if self.guard is not None:
+                self.guard.reset((0.0, 0.0))
+            if self.holonomic:
+                self.robot.stop()
+            else:
+                self.robot.drive(*wheels)
+        elif self.holonomic:
+            wheels = (0.0, 0.0)
+            path = profile if profile is not None else velocity.reshape(1, 2)
+            self.robot.drive_velocity(path, dt / len(path), nominal)  # type: ignore[attr-defined]
         else:
-            velocity = (float(result.velocity[0]), float(result.velocity[1]))
-            wheels = self.tracker.wheel_speeds(pose, velocity, dt)
-        self.robot.drive(*wheels)
+            wheels = self.tracker.wheel_speeds(pose, (float(velocity[0]), float(velocity[1])), dt)
+            self.robot.drive(*wheels)
         command_done = self.clock()
 
         times = FrameTimes.from_timings(
@@ -404,12 +501,12 @@ class Loop:
             t=frame.timestamp - self.first_timestamp,
             dt=dt,
             pose=pose,
-            obstacles=tuple(perceived.obstacles),
+            obstacles=perceived.obstacles,
             obstacles_world=obstacles_world,
             velocities_world=velocities_world,
             layers=np.asarray(result.forces.layer, dtype=np.int64).reshape(-1),
             nominal=nominal,
-            velocity=np.asarray(result.velocity, dtype=np.float64).copy(),
+            velocity=velocity,
             force=np.asarray(result.force, dtype=np.float64).copy(),
             layer_forces=np.asarray(result.forces.per_layer, dtype=np.float64).copy(),
             wheels=(float(wheels[0]), float(wheels[1])),
@@ -419,6 +516,11 @@ class Loop:
             perceived=perceived,
             state=state,
             true_pose=true_pose,  # type: ignore[arg-type]
+            model_velocity=model_velocity,
+            nominal_clipped=nominal_clipped,
+            emergency=emergency,
+            limited=limited,
+            guard_reason=reason,
         )
         self.ticks += 1
         for sink in self.sinks:
@@ -427,19 +529,6 @@ class Loop:
 
 
 # -- driving the loop --------------------------------------------------------------------
-
-
-def run_frames(
-    loop: Loop, frames: Iterable[Frame], *, on_tick: Callable[[Tick], None] | None = None
-) -> Iterator[Tick]:
-    """Run the loop over a finite sequence of frames as fast as it goes (offline)."""
-    for frame in frames:
-        arrival = loop.clock()
-        loop.robot.advance(frame.timestamp)
-        tick = loop.tick(frame, arrival)
-        if on_tick is not None:
-            on_tick(tick)
-        yield tick
 
 
 class LiveSource(Protocol):
@@ -627,6 +716,7 @@ def run_live(
 
 __all__ = [
     "Clock",
+    "HolonomicBackend",
     "LiveSource",
     "Loop",
     "LoopError",
@@ -643,7 +733,6 @@ __all__ = [
     "VirtualClock",
     "base_to_world",
     "rotate_to_world",
-    "run_frames",
     "run_live",
     "world_to_base",
 ]

@@ -6,7 +6,9 @@
 * :class:`MultiSensorPerceiver`: one pipeline per sensor of a multi-sensor recording
   (a robot's front and rear scanners), their obstacles merged.
 * :class:`OraclePerceiver`: the scene's exact obstacles (the test oracle and
-  ``--perception oracle``): each obstacle's footprint point nearest the robot centre.
+  ``--perception oracle``): each obstacle's footprint point nearest the robot centre,
+  computed for all obstacles at once (:class:`SceneGeometry`, which also gives the
+  simulator's clearances).
 * :class:`TruthPerceiver`: a rendered sequence's ground truth per frame (the oracle of
   offline processing), optionally only the obstacles the camera sees.
 * :func:`depth_obstacle_source`: an obstacle source for ``wallguard.sim.simulate``
@@ -18,7 +20,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -29,7 +31,14 @@ import numpy.typing as npt
 from datasets.geometry import nearest_point_xy
 from interfaces.frames import Frame
 from interfaces.obstacle import Obstacle
-from interfaces.scene import BoxObstacle, CircleObstacle, MeshObstacle, PointObstacle, Scene
+from interfaces.scene import (
+    BoxObstacle,
+    CircleObstacle,
+    Dropoff,
+    MeshObstacle,
+    PointObstacle,
+    Scene,
+)
 from interfaces.sensor import SensorDescription
 from wallguard.runtime.loop import Perceived, base_to_world, rotate_to_world, world_to_base
 
@@ -199,14 +208,174 @@ def _primitive_geometry(
     raise TypeError(message)
 
 
+class SceneGeometry:
+    """A scene's exact footprints as arrays: nearest points and signed clearances of
+    every obstacle at once (points, circles and boxes vectorised; meshes through
+    ``datasets.geometry``), the cost of a simulation's oracle and of its clearance.
+
+    Drop-offs come after the obstacles (index ``P + j``): their edge is a box's boundary
+    (nearest point from outside and inside), their clearance the signed distance to the
+    opening.
+    """
+
+    POINT, CIRCLE, BOX, MESH = 0, 1, 2, 3
+
+    def __init__(self, scene: Scene) -> None:
+        self.scene = scene
+        items: list[Any] = [*scene.obstacles, *scene.dropoffs]
+        n = len(items)
+        self.count = n
+        self.kind = np.zeros(n, dtype=np.int64)
+        self.origin = np.zeros((n, 2))
+        self.velocity = np.zeros((n, 2))
+        self.radius = np.zeros(n)
+        self.half = np.zeros((n, 2))
+        self.cos = np.ones(n)
+        self.sin = np.zeros(n)
+        for k, item in enumerate(items):
+            if k < len(scene.obstacles):
+                self.velocity[k] = item.velocity
+            if isinstance(item, PointObstacle):
+                self.kind[k] = self.POINT
+                self.origin[k] = item.position
+            elif isinstance(item, CircleObstacle):
+                self.kind[k] = self.CIRCLE
+                self.origin[k] = item.center
+                self.radius[k] = item.radius
+            elif isinstance(item, (BoxObstacle, Dropoff)):
+                self.kind[k] = self.BOX
+                self.origin[k] = item.center
+                self.half[k] = np.asarray(item.size, dtype=np.float64) / 2.0
+                self.cos[k], self.sin[k] = math.cos(item.yaw), math.sin(item.yaw)
+            else:
+                self.kind[k] = self.MESH
+                self.origin[k] = item.position[:2]
+        self.meshes = np.nonzero(self.kind == self.MESH)[0]
+        self._circles = np.nonzero(self.kind == self.CIRCLE)[0]
+        self._boxes = np.nonzero(self.kind == self.BOX)[0]
+        self._mesh_clearance: Any = None
+
+    def _local(
+        self, centres: FloatArray, origins: FloatArray, k: npt.NDArray[np.int64]
+    ) -> tuple[FloatArray, FloatArray]:
+        """Centres in each box's frame: (..., B) x and y."""
+        dx = centres[..., 0:1] - origins[..., k, 0]
+        dy = centres[..., 1:2] - origins[..., k, 1]
+        c, s = self.cos[k], self.sin[k]
+        return c * dx + s * dy, -s * dx + c * dy
+
+    def nearest(self, centre: npt.ArrayLike, t: float = 0.0) -> FloatArray:
+        """(P + J, 2) metres, world frame: each footprint's point nearest ``centre``
+        ((2,) metres) at scene time ``t`` (X_o of a robot centred there)."""
+        p = np.asarray(centre, dtype=np.float64).reshape(2)
+        origin = self.origin + t * self.velocity
+        out = origin.copy()  # points (and meshes, replaced below)
+        k = self._circles
+        if len(k):
+            d = p - origin[k]
+            norm = np.hypot(d[:, 0], d[:, 1])
+            safe = np.where(norm > 0.0, norm, 1.0)
+            on = origin[k] + d * (self.radius[k] / safe)[:, None]
+            on[norm == 0.0] = origin[k][norm == 0.0] + np.stack(
+                [self.radius[k][norm == 0.0], np.zeros(int((norm == 0.0).sum()))], axis=1
+            )
+            out[k] = on
+        k = self._boxes
+        if len(k):
+            lx, ly = self._local(p.reshape(1, 2), origin, k)
+            lx, ly = lx[0], ly[0]
+            hx, hy = self.half[k, 0], self.half[k, 1]
+            cx, cy = np.clip(lx, -hx, hx), np.clip(ly, -hy, hy)
+            inside = (np.abs(lx) < hx) & (np.abs(ly) < hy)
+            if inside.any():
+                # from inside, the nearest boundary point is on the closest side
+                to_x = np.copysign(hx, np.where(lx != 0.0, lx, 1.0))
+                to_y = np.copysign(hy, np.where(ly != 0.0, ly, 1.0))
+                x_side = (hx - np.abs(lx)) <= (hy - np.abs(ly))
+                cx = np.where(inside & x_side, to_x, cx)
+                cy = np.where(inside & ~x_side, to_y, cy)
+            c, s = self.cos[k], self.sin[k]
+            out[k, 0] = c * cx - s * cy + origin[k, 0]
+            out[k, 1] = s * cx + c * cy + origin[k, 1]
+        for m in self.meshes:
+            out[m] = nearest_point_xy(self.scene.obstacles[m], p, t)
+        return out
+
+    def clearances(self, centres: npt.ArrayLike, times: npt.ArrayLike) -> FloatArray:
+        """(T, P + J) metres: signed clearance between the robot's footprint (its
+        circle of ``scene.robot.radius``) centred at each of ``centres`` ((T, 2)
+        metres) at ``times`` ((T,) seconds) and each footprint; negative on contact.
+        The same figures as ``datasets.geometry.Clearance`` (exact for these shapes)."""
+        c = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
+        t = np.asarray(times, dtype=np.float64).reshape(-1)
+        origins = self.origin[None, :, :] + t[:, None, None] * self.velocity[None, :, :]
+        d = c[:, None, :] - origins
+        distance = np.hypot(d[..., 0], d[..., 1])  # points: to the point
+        distance[:, self._circles] -= self.radius[self._circles]
+        k = self._boxes
+        if len(k):
+            lx, ly = self._local(c, origins, k)
+            qx = np.abs(lx) - self.half[k, 0]
+            qy = np.abs(ly) - self.half[k, 1]
+            outside = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0))
+            distance[:, k] = outside + np.minimum(np.maximum(qx, qy), 0.0)
+        out = distance - self.scene.robot.radius
+        if len(self.meshes):
+            if self._mesh_clearance is None:
+                from dataclasses import replace
+
+                from datasets.geometry import Clearance
+
+                meshes = tuple(self.scene.obstacles[m] for m in self.meshes)
+                self._mesh_clearance = Clearance(replace(self.scene, obstacles=meshes, dropoffs=()))
+            for row in range(len(c)):
+                out[row, self.meshes] = self._mesh_clearance.per_obstacle(
+                    c[row, 0], c[row, 1], t[row]
+                )
+        return out
+
+
+class OracleObstacles(Sequence[Obstacle]):
+    """The oracle's obstacles of one frame, built on first access (a simulation's loop
+    reads only their nearest points, :attr:`Perceived.nearest_base`)."""
+
+    def __init__(self, build: Callable[[], tuple[Obstacle, ...]], count: int) -> None:
+        self._build = build
+        self._count = count
+        self._items: tuple[Obstacle, ...] | None = None
+
+    def _all(self) -> tuple[Obstacle, ...]:
+        if self._items is None:
+            self._items = self._build()
+        return self._items
+
+    def __len__(self) -> int:
+        return self._count
+
+    def __getitem__(self, index: Any) -> Any:
+        return self._all()[index]
+
+    def __iter__(self) -> Iterator[Obstacle]:
+        return iter(self._all())
+
+    def __eq__(self, other: object) -> bool:
+        return tuple(self) == (tuple(other) if isinstance(other, Sequence) else other)
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        return f"OracleObstacles({list(self)!r})"
+
+
 class OraclePerceiver:
     """The scene's exact obstacles, as a perfect sensor would report them.
 
     Each obstacle's nearest footprint point to the robot centre at the frame's time
-    (``datasets.geometry.nearest_point_xy``), seen from ``true_pose()`` (where the robot
-    really is) and expressed in the base frame; ids are the scene's obstacle indices.
-    Obstacles farther than ``max_range`` metres are left out (the model ignores them
-    anyway beyond its outermost wall).
+    (:class:`SceneGeometry`), seen from ``true_pose()`` (where the robot really is) and
+    expressed in the base frame; ids are the scene's obstacle indices. A drop-off is an
+    obstacle at its edge: the opening's boundary point nearest the robot (id: after the
+    scene's obstacles). Obstacles farther than ``max_range`` metres are left out (the
+    model ignores them anyway beyond its outermost wall).
     """
 
     def __init__(
@@ -221,30 +390,39 @@ class OraclePerceiver:
         self.true_pose = true_pose
         self.max_range = max_range
         self.time_offset = time_offset
+        self.geometry = SceneGeometry(scene)
         self._geometry = [_primitive_geometry(o) for o in scene.obstacles]
-        self._velocities = np.array(
-            [o.velocity for o in scene.obstacles], dtype=np.float64
-        ).reshape(-1, 2)
+        self._velocities = self.geometry.velocity
 
-    def obstacles_at(self, t: float, pose: Pose) -> tuple[tuple[Obstacle, ...], FloatArray]:
-        """Base-frame obstacles seen from ``pose`` at scene time ``t``, and their world velocities."""
+    def _seen(self, t: float, pose: Pose) -> tuple[npt.NDArray[np.intp], FloatArray]:
+        """Indices of the footprints within range and their nearest points (world)."""
         centre = np.array(pose[:2], dtype=np.float64)
+        nearest = self.geometry.nearest(centre, t)
+        if math.isinf(self.max_range):
+            return np.arange(len(nearest)), nearest
+        d = nearest - centre
+        keep = np.nonzero(np.hypot(d[:, 0], d[:, 1]) <= self.max_range)[0]
+        return keep, nearest[keep]
+
+    def _build(
+        self, t: float, pose: Pose, keep: npt.NDArray[np.intp], nearest_base: FloatArray
+    ) -> tuple[Obstacle, ...]:
         out: list[Obstacle] = []
-        velocities: list[FloatArray] = []
-        for k, obstacle in enumerate(self.scene.obstacles):
-            nearest_world = nearest_point_xy(obstacle, centre, t)
-            if float(np.hypot(*(nearest_world - centre))) > self.max_range:
+        n_obstacles = len(self.scene.obstacles)
+        for row, k in enumerate(keep.tolist()):
+            nx, ny = float(nearest_base[row, 0]), float(nearest_base[row, 1])
+            if k >= n_obstacles:  # a drop-off's edge
+                out.append(Obstacle(id=k, nearest=(nx, ny), centroid=(nx, ny, 0.0)))
                 continue
-            nearest = world_to_base(pose, nearest_world)[0]
+            obstacle = self.scene.obstacles[k]
             (cx, cy, cz), extent = self._geometry[k]
             vx, vy = self._velocities[k]
-            centroid_world = np.array([cx + vx * t, cy + vy * t])
-            centroid = world_to_base(pose, centroid_world)[0]
+            centroid = world_to_base(pose, np.array([cx + vx * t, cy + vy * t]))[0]
             velocity_base = rotate_to_world(-pose[2], self._velocities[k])[0]
             out.append(
                 Obstacle(
                     id=k,
-                    nearest=(float(nearest[0]), float(nearest[1])),
+                    nearest=(nx, ny),
                     centroid=(float(centroid[0]), float(centroid[1]), float(cz)),
                     extent=extent,
                     height=float(getattr(obstacle, "height", 0.0)),
@@ -252,13 +430,28 @@ class OraclePerceiver:
                     velocity=(float(velocity_base[0]), float(velocity_base[1])),
                 )
             )
-            velocities.append(self._velocities[k])
-        return tuple(out), np.array(velocities, dtype=np.float64).reshape(-1, 2)
+        return tuple(out)
+
+    def obstacles_at(self, t: float, pose: Pose) -> tuple[tuple[Obstacle, ...], FloatArray]:
+        """Base-frame obstacles seen from ``pose`` at scene time ``t``, and their world velocities."""
+        keep, nearest_world = self._seen(t, pose)
+        nearest_base = world_to_base(pose, nearest_world)
+        return self._build(t, pose, keep, nearest_base), self._velocities[keep].copy()
 
     def perceive(self, frame: Frame, pose: Pose) -> Perceived:
         seen_from = self.true_pose() if self.true_pose is not None else pose
-        obstacles, velocities = self.obstacles_at(frame.timestamp - self.time_offset, seen_from)
-        return Perceived(obstacles=obstacles, velocities_world=velocities, timings={})
+        t = frame.timestamp - self.time_offset
+        keep, nearest_world = self._seen(t, seen_from)
+        nearest_base = world_to_base(seen_from, nearest_world)
+        obstacles = OracleObstacles(
+            lambda: self._build(t, seen_from, keep, nearest_base), len(keep)
+        )
+        return Perceived(
+            obstacles=obstacles,
+            velocities_world=self._velocities[keep].copy(),
+            timings={},
+            nearest_base=nearest_base,
+        )
 
 
 class TruthPerceiver:
@@ -412,8 +605,10 @@ __all__ = [
     "DepthObstacleSource",
     "DepthSourceLog",
     "MultiSensorPerceiver",
+    "OracleObstacles",
     "OraclePerceiver",
     "PipelinePerceiver",
+    "SceneGeometry",
     "TruthPerceiver",
     "depth_obstacle_source",
     "relative_motion",
