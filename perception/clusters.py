@@ -210,6 +210,49 @@ def obstacle_from_geometry(
     )
 
 
+#: Geometry columns that :class:`Obstacle` requires finite (nearest, centroid, extent).
+_FINITE_COLUMNS = [G_NX, G_NY, G_CX, G_CY, G_CZ, G_EX, G_EY, G_EZ]
+
+
+def obstacles_from_geometry(
+    ids: npt.NDArray[np.int64], g: npt.NDArray[np.float64], velocity: npt.NDArray[np.float64]
+) -> tuple[Obstacle, ...]:
+    """The :class:`Obstacle` of each geometry row, in order: the tracker's hot path.
+
+    Args:
+        ids: (k,) int ids; g: (k, 10) float64 geometry rows; velocity: (k, 2) float64 m/s.
+
+    The rows are checked at once, as :class:`Obstacle` checks each (nearest, centroid,
+    extent and velocity finite, a whole number of points >= 0); a table that fails goes
+    through the constructor row by row, which raises its usual error.
+    """
+    ok = (
+        bool(np.isfinite(g[:, _FINITE_COLUMNS]).all())
+        and bool(np.isfinite(velocity).all())
+        and bool(np.all(g[:, G_POINTS] >= 0))
+    )
+    if not ok:
+        vel = velocity.tolist()
+        return tuple(
+            obstacle_from_geometry(int(i), row, (v[0], v[1]))
+            for i, row, v in zip(ids.tolist(), g, vel)
+        )
+    out = []
+    new = object.__new__
+    put = object.__setattr__
+    for i, v, (vx, vy) in zip(ids.tolist(), g.tolist(), velocity.tolist()):
+        o = new(Obstacle)
+        put(o, "id", i)
+        put(o, "nearest", (v[G_NX], v[G_NY]))
+        put(o, "centroid", (v[G_CX], v[G_CY], v[G_CZ]))
+        put(o, "extent", (v[G_EX], v[G_EY], v[G_EZ]))
+        put(o, "height", v[G_HEIGHT])
+        put(o, "n_points", int(v[G_POINTS]))
+        put(o, "velocity", (vx, vy))
+        out.append(o)
+    return tuple(out)
+
+
 class Clusters:
     """The clusters of one frame.
 

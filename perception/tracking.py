@@ -74,11 +74,11 @@ from perception.clusters import (
     G_POINTS,
     N_GEOMETRY,
     geometry_from_obstacles,
-    obstacle_from_geometry,
+    obstacles_from_geometry,
 )
 from perception.errors import FrameError
 from perception.params import TrackingParams
-from perception.visibility import View, footprint_boxes, footprint_corners
+from perception.visibility import View, footprint_corners_of
 
 
 @nb.njit(cache=True, nogil=True)
@@ -175,6 +175,64 @@ def _report(
         if remembered[i]:
             g[k, G_POINTS] = 0.0
     return shown, g
+
+
+@nb.njit(cache=True, nogil=True)
+def _move(
+    x: Any, g: Any, footprint: Any, samples: Any, dx: float, dy: float, c: float, s: float
+) -> None:
+    """Carry the tracks into the new base frame in place: positions p <- R^T (p - t),
+    velocities v <- R^T v, with R = R(dtheta) = [[c, -s], [s, c]] and t = (dx, dy)."""
+    for i in range(x.shape[0]):
+        px = x[i, 0] - dx
+        py = x[i, 1] - dy
+        x[i, 0] = px * c + py * s
+        x[i, 1] = px * -s + py * c
+        vx = x[i, 2]
+        vy = x[i, 3]
+        x[i, 2] = vx * c + vy * s
+        x[i, 3] = vx * -s + vy * c
+        for a in (G_NX, G_CX):
+            px = g[i, a] - dx
+            py = g[i, a + 1] - dy
+            g[i, a] = px * c + py * s
+            g[i, a + 1] = px * -s + py * c
+        for k in range(footprint.shape[1]):
+            px = footprint[i, k, 0] - dx
+            py = footprint[i, k, 1] - dy
+            footprint[i, k, 0] = px * c + py * s
+            footprint[i, k, 1] = px * -s + py * c
+    for j in range(samples.shape[0]):
+        px = samples[j, 1] - dx
+        py = samples[j, 2] - dy
+        samples[j, 1] = px * c + py * s
+        samples[j, 2] = px * -s + py * c
+
+
+@nb.njit(cache=True, nogil=True)
+def _nearest_parts(samples: Any, n_tracks: int, shown: Any, g: Any) -> Any:
+    """Per shown track, its remembered part nearest the robot centre (the first of
+    equals); where that part is nearer than the track's own nearest point, it becomes
+    the reported nearest point (``g`` in place). Returns (k,) bool: the shown tracks
+    that have remembered parts."""
+    best = np.full(n_tracks, -1, dtype=np.int64)
+    best_d = np.full(n_tracks, np.inf)
+    for j in range(samples.shape[0]):
+        track = int(samples[j, 0])
+        d = np.hypot(samples[j, 1], samples[j, 2])
+        if best[track] < 0 or d < best_d[track]:
+            best[track] = j
+            best_d[track] = d
+    has = np.zeros(shown.size, dtype=np.bool_)
+    for k in range(shown.size):
+        b = best[shown[k]]
+        if b < 0:
+            continue
+        has[k] = True
+        if best_d[shown[k]] < np.hypot(g[k, G_NX], g[k, G_NY]):
+            g[k, G_NX] = samples[b, 1]
+            g[k, G_NY] = samples[b, 2]
+    return has
 
 
 class Tracker:
@@ -300,7 +358,7 @@ class Tracker:
             )
             self._last_seen[hit] = t
             if rows.size:
-                self._footprint[rows] = footprint_corners(*footprint_boxes(self._geometry[rows]))
+                self._footprint[rows] = footprint_corners_of(self._geometry[rows])
             self._seen = hit
             self._remembered = held
             if memory:
@@ -312,16 +370,19 @@ class Tracker:
                 alive[held] = t - self._last_seen[held] <= prm.memory_s
             if memory:
                 # lost in view, but parts of it out of view are remembered: keep those
-                confirmed = self._hits >= prm.confirm_frames
-                parts = np.bincount(self._samples[:, 0].astype(np.int64), minlength=hit.size)
-                lost = ~hit & ~held & confirmed & (self._misses > prm.max_misses) & (parts > 0)
-                alive[lost] = True
+                lost = ~hit & ~held & (self._misses > prm.max_misses)
+                lost &= self._hits >= prm.confirm_frames
+                if lost.any():
+                    track = self._samples[:, 0].astype(np.int64)
+                    lost &= np.bincount(track, minlength=hit.size) > 0
+                    alive[lost] = True
                 remembered = held | lost
                 self._remembered = remembered
-                # remembered tracks and parts stay where they are in the world (carried by
-                # the ego-motion only; no prediction), their velocity fading
-                self._x[remembered, :2] = before[remembered]
-                self._x[remembered, 2:] *= math.exp(-dt / prm.memory_decay_s)
+                if remembered.any():
+                    # remembered tracks and parts stay where they are in the world (carried
+                    # by the ego-motion only; no prediction), their velocity fading
+                    self._x[remembered, :2] = before[remembered]
+                    self._x[remembered, 2:] *= math.exp(-dt / prm.memory_decay_s)
             if not alive.all():
                 self._keep(alive)
         if cols.size < n_det:
@@ -340,14 +401,11 @@ class Tracker:
         if self._samples.shape[0]:
             self._nearest_remembered(shown, g)
         ids = self._ids[shown]
-        order = np.lexsort((ids, np.hypot(g[:, G_NX], g[:, G_NY]))).tolist()
-        vel = self._x[shown, 2:].tolist()
-        id_list = ids.tolist()
-        remembered = self._remembered[shown].tolist()
-        self._shown_remembered = tuple(id_list[i] for i in order if remembered[i])
-        return tuple(
-            obstacle_from_geometry(id_list[i], g[i], (vel[i][0], vel[i][1])) for i in order
-        )
+        order = np.lexsort((ids, np.hypot(g[:, G_NX], g[:, G_NY])))
+        ids = ids[order]
+        held = self._remembered[shown][order]
+        self._shown_remembered = tuple(ids[held].tolist()) if held.any() else ()
+        return obstacles_from_geometry(ids, g[order], self._x[shown[order], 2:])
 
     def _out_of_view(self, hit: npt.NDArray[np.bool_], view: View | None) -> npt.NDArray[np.bool_]:
         """(T,) bool: confirmed tracks not detected this frame whose predicted footprint
@@ -400,21 +458,12 @@ class Tracker:
         the track's own nearest point; a track lost in view (no measured geometry left)
         gets its centroid and extent from its remembered parts too."""
         s = self._samples
-        n = self.n_tracks
+        has = _nearest_parts(s, self.n_tracks, shown, g)
+        held = self._remembered[shown]
+        if not held.any():
+            return
+        lost = held & (self._misses[shown] > self.params.max_misses) & has
         track = s[:, 0].astype(np.int64)
-        d = np.hypot(s[:, 1], s[:, 2])
-        order = np.lexsort((d, track))
-        first = order[np.r_[True, track[order][1:] != track[order][:-1]]]
-        best = np.full(n, -1, dtype=np.int64)
-        best[track[first]] = first
-        b = best[shown]
-        has = b >= 0
-        rows = np.flatnonzero(has)
-        closer = d[b[rows]] < np.hypot(g[rows, G_NX], g[rows, G_NY])
-        rows_c = rows[closer]
-        g[rows_c, G_NX] = s[b[rows_c], 1]
-        g[rows_c, G_NY] = s[b[rows_c], 2]
-        lost = self._remembered[shown] & (self._misses[shown] > self.params.max_misses) & has
         for k in np.flatnonzero(lost):
             part = s[track == shown[k], 1:3]
             g[k, G_CX : G_CY + 1] = part.mean(axis=0)
@@ -434,18 +483,18 @@ class Tracker:
         if not all(math.isfinite(v) for v in (dx, dy, dth)):
             message = f"base_motion must be finite (dx, dy, dtheta), got {base_motion!r}"
             raise FrameError(message)
-        c, s = math.cos(dth), math.sin(dth)
-        rot_t = np.array([[c, s], [-s, c]])  # R(dtheta)^T
-        shift = np.array([dx, dy])
         # Positions p_new = R^T (p_old - t), velocities v_new = R^T v_old; the isotropic
         # covariance is unchanged by the rotation.
-        self._x[:, :2] = (self._x[:, :2] - shift) @ rot_t.T
-        self._x[:, 2:] = self._x[:, 2:] @ rot_t.T
-        g = self._geometry
-        for a, b in ((G_NX, G_NY), (G_CX, G_CY)):
-            g[:, a : b + 1] = (g[:, a : b + 1] - shift) @ rot_t.T
-        self._footprint = (self._footprint - shift) @ rot_t.T
-        self._samples[:, 1:3] = (self._samples[:, 1:3] - shift) @ rot_t.T
+        _move(
+            self._x,
+            self._geometry,
+            self._footprint,
+            self._samples,
+            dx,
+            dy,
+            math.cos(dth),
+            math.sin(dth),
+        )
 
     def _keep(self, alive: npt.NDArray[np.bool_]) -> None:
         self._x = self._x[alive]
@@ -479,9 +528,7 @@ class Tracker:
         self._misses = np.concatenate([self._misses, np.zeros(n, dtype=np.int64)])
         self._ids = np.concatenate([self._ids, np.arange(self._next_id, self._next_id + n)])
         self._last_seen = np.concatenate([self._last_seen, np.full(n, t)])
-        self._footprint = np.concatenate(
-            [self._footprint, footprint_corners(*footprint_boxes(geometry))]
-        )
+        self._footprint = np.concatenate([self._footprint, footprint_corners_of(geometry)])
         self._seen = np.concatenate([self._seen, np.ones(n, dtype=bool)])
         self._remembered = np.concatenate([self._remembered, np.zeros(n, dtype=bool)])
         self._next_id += n

@@ -35,6 +35,7 @@ import math
 from dataclasses import dataclass
 from typing import Protocol
 
+import numba as nb
 import numpy as np
 import numpy.typing as npt
 
@@ -95,6 +96,26 @@ def footprint_corners(
         ],
         axis=1,
     )
+
+
+@nb.njit(cache=True, nogil=True)
+def footprint_corners_of(geometry: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """``footprint_corners(*footprint_boxes(geometry))`` in one compiled pass: (k, 4, 2)
+    float64 ground-plane corners (counter-clockwise) of geometry rows ((k, 10),
+    base frame, metres)."""
+    out = np.empty((geometry.shape[0], 4, 2))
+    for i in range(geometry.shape[0]):
+        hx = 0.5 * geometry[i, G_EX]
+        hy = 0.5 * geometry[i, G_EY]
+        x0 = min(geometry[i, G_CX] - hx, geometry[i, G_NX])
+        x1 = max(geometry[i, G_CX] + hx, geometry[i, G_NX])
+        y0 = min(geometry[i, G_CY] - hy, geometry[i, G_NY])
+        y1 = max(geometry[i, G_CY] + hy, geometry[i, G_NY])
+        out[i, 0, 0], out[i, 0, 1] = x0, y0
+        out[i, 1, 0], out[i, 1, 1] = x1, y0
+        out[i, 2, 0], out[i, 2, 1] = x1, y1
+        out[i, 3, 0], out[i, 3, 1] = x0, y1
+    return out
 
 
 def _check_ranges(where: str, min_range: float, max_range: float) -> None:
@@ -356,4 +377,5 @@ __all__ = [
     "View",
     "footprint_boxes",
     "footprint_corners",
+    "footprint_corners_of",
 ]
