@@ -1,19 +1,30 @@
 """``wallguard bench latency``: perception-to-force latency of the loop, per stage and per
-resolution, with Open3D's reference pipeline in the same run.
+resolution, with Open3D's reference pipeline in the same run, and how many frames and
+milliseconds pass from an obstacle appearing to the first change of the command.
 
 For each resolution (320x240, 640x480, 1280x720 by default) depth frames are rendered
-beforehand (the perception benchmark's room, ``wallguard.benchmarks.perception``; or with
-``--scene`` a drive through a scene by ``wallguard.runtime.frame_sources.SceneCamera``), then fed
-through the loop
-(``wallguard.runtime.loop.Loop``: perception -> impedance model -> tracker -> a simulated robot),
-each frame stamped as it arrives. Reported: p50, p95, p99 and max, in milliseconds, of
-``perception_to_force`` (arrival -> force) and of every stage. The Open3D reference
-(``wallguard.benchmarks.perception``: ``create_from_depth_image``, ``voxel_down_sample``,
-``segment_plane``, ``cluster_dbscan``, nearest point per cluster) runs on the same frames,
-followed by the same model step, so its perception-to-force is comparable.
+beforehand (the perception benchmark's room, ``wallguard.benchmarks.perception``: a
+floor and six obstacles, Kinect-like noise; or with ``--scene NAME`` a drive through a
+shipped scene by ``wallguard.runtime.frame_sources.SceneCamera``), then fed through the
+loop (``wallguard.runtime.loop.Loop``: perception -> impedance model -> tracker -> a
+simulated robot), each frame stamped as it arrives. Reported: p50, p95, p99 and max, in
+milliseconds, of ``perception_to_force`` (arrival -> force) and of every stage. The
+Open3D reference (``wallguard.benchmarks.perception.Open3DReference`` with
+``segment_plane``) runs on the same frames, followed by the same model step, so its
+perception-to-force is comparable; ``same_obstacles`` says whether both found the same
+obstacles in every timed frame (the room: both exactly the room's six, as the
+perception benchmark checks; a scene: the same number, nearest points paired within
+two voxels plus three noise sigmas).
 
-Writes a histogram PNG (``--png``, default ``latency_histogram.png``) and, with
-``--json FILE``, the figures. A benchmark, never a timed test: the machine is shared.
+Appears -> command: the room without an obstacle for :data:`SETTLE_FRAMES` frames, then
+with a cylinder 0.5 m ahead (inside the outer wall of the exp-2 model) from frame
+``appears_at`` on, through the same loop; reported are the frames from that frame to
+the first one whose command differs from the settled one (0: that very frame), and the
+milliseconds: those frame periods plus that frame's arrival-to-command latency.
+
+Writes a histogram PNG beside ``--json FILE`` (or into ``--out DIR``, or at ``--png``)
+and, with ``--json FILE``, the figures. A benchmark, never a timed test: the machine is
+shared.
 """
 
 from __future__ import annotations
@@ -32,6 +43,13 @@ import numpy as np
 from wallguard.files import write_json_atomic
 
 DEFAULT_RESOLUTIONS = ("320x240", "640x480", "1280x720")
+HISTOGRAM = "latency_histogram.png"
+#: Frames of the room without the new obstacle before it appears (the command settles).
+SETTLE_FRAMES = 20
+#: Frames with it (the reaction must come within these).
+REACT_FRAMES = 15
+#: A command change smaller than this (m/s, either axis) is no change.
+COMMAND_EPSILON = 1e-6
 
 
 def register(targets: Any) -> None:
@@ -42,9 +60,16 @@ def register(targets: Any) -> None:
     )
     parser.add_argument("--json", type=Path, help="write the figures to this JSON file")
     parser.add_argument(
-        "--png", type=Path, default=Path("latency_histogram.png"), help="histogram image"
+        "--out",
+        type=Path,
+        help=f"folder for {HISTOGRAM} (default: beside --json; none without either)",
     )
-    parser.add_argument("--scene", default="office", help="scene rendered (default: office)")
+    parser.add_argument("--png", type=Path, help="histogram image path (overrides --out)")
+    parser.add_argument(
+        "--scene",
+        help="drive through this shipped scene or scene file instead of the perception "
+        "benchmark's room (default: the room)",
+    )
     parser.add_argument(
         "--camera", default="realsense-d435", help="camera preset (default: realsense-d435)"
     )
@@ -86,19 +111,23 @@ def parse_resolution(text: str) -> tuple[int, int]:
     return w, h
 
 
-def room_frames(width: int, height: int, n: int, seed: int = 0) -> list[Any]:
+def room_frames(
+    width: int, height: int, n: int, seed: int = 0, room: Any = None, start: int = 0
+) -> list[Any]:
     """``n`` frames of the perception benchmark's room (a floor and six obstacles, Kinect
-    noise; ``wallguard.benchmarks.perception``) at ``width`` x ``height``, 30 fps, the
-    same horizontal field of view at every resolution."""
+    noise; ``wallguard.benchmarks.perception``; or the obstacles ``room``) at ``width`` x
+    ``height``, 30 fps from frame ``start``, the same horizontal field of view at every
+    resolution."""
     from interfaces.frames import DepthFrame
-    from wallguard.benchmarks.perception import render_room, room_sensor
+    from wallguard.benchmarks.perception import ROOM, render_room, room_sensor
 
     focal = 525.0 * width / 640.0
     sensor = room_sensor(width, height, focal)
-    images = render_room(sensor, min(n, 8), seed=seed)  # a few noisy frames, cycled
+    obstacles = ROOM if room is None else room
+    images = render_room(sensor, min(n, 8), seed=seed, room=obstacles)  # a few, cycled
     return [
         DepthFrame(timestamp=k / 30.0, depth=images[k % len(images)], sensor=sensor, index=k)
-        for k in range(n)
+        for k in range(start, start + n)
     ]
 
 
@@ -119,24 +148,33 @@ def scene_frames(
     return frames
 
 
-def time_loop(frames: list[Any], params: Any, warmup: int, threads: int = 1) -> dict[str, Any]:
-    """Run the frames through the loop; the latency percentiles of the timed frames."""
+def _loop(sensor: Any, params: Any, threads: int) -> tuple[Any, Any]:
+    """The loop of the benchmark (perception -> model -> tracker -> a recorded robot at
+    the origin, the operator asking 0.3 m/s forward) and its robot."""
     from perception.params import PerceptionParams
-    from wallguard.runtime import stamps as latency
     from wallguard.runtime.loop import Loop, LoopParams
     from wallguard.runtime.operators import ConstantOperator
     from wallguard.runtime.perceivers import PipelinePerceiver
     from wallguard.runtime.robot_backends import RecordedRobot
 
-    sensor = frames[0].sensor
     perceiver = PipelinePerceiver.for_sensor(sensor, PerceptionParams(threads=threads))
     perceiver.warm_up()
     robot = RecordedRobot()
     loop = Loop(
         perceiver, params, ConstantOperator((0.3, 0.0), frame="base"), robot, settings=LoopParams()
     )
+    return loop, robot
+
+
+def time_loop(frames: list[Any], params: Any, warmup: int, threads: int = 1) -> dict[str, Any]:
+    """Run the frames through the loop; the latency percentiles of the timed frames and
+    the nearest point of each obstacle the model was given (``nearest``, per frame)."""
+    from wallguard.runtime import stamps as latency
+
+    loop, robot = _loop(frames[0].sensor, params, threads)
     times = []
     obstacles = []
+    nearest = []
     for k, frame in enumerate(frames):
         robot.observe(frame)
         arrival = time.monotonic()
@@ -144,25 +182,28 @@ def time_loop(frames: list[Any], params: Any, warmup: int, threads: int = 1) -> 
         if k >= warmup:
             times.append(tick.times)
             obstacles.append(len(tick.obstacles))
+            nearest.append([np.asarray(o.nearest, dtype=np.float64) for o in tick.obstacles])
     table = latency.duration_table(times)
     return {
         "frames": len(times),
         "obstacles_per_frame": float(np.mean(obstacles)) if obstacles else 0.0,
         "latency_ms": {name: latency.percentiles(values) for name, values in table.items()},
         "samples_ms": table["perception_to_force"],
+        "nearest": nearest,
     }
 
 
 def time_reference(frames: list[Any], params: Any, warmup: int) -> dict[str, Any]:
-    """Open3D's reference pipeline (``wallguard.benchmarks.perception.Open3DReference``) on
-    the same frames, then the same model step: its perception-to-force."""
+    """Open3D's reference pipeline (``wallguard.benchmarks.perception.Open3DReference``,
+    floor by ``segment_plane``) on the same frames, then the same model step: its
+    perception-to-force, and its nearest points per frame (``nearest``)."""
     from avoidance import ImpedanceController
     from wallguard.benchmarks.perception import Open3DReference
     from wallguard.runtime import stamps as latency
 
     reference = Open3DReference(frames[0].sensor)
     controller = ImpedanceController(params, speed_limit=0.5)
-    samples, perception_ms, obstacles = [], [], []
+    samples, perception_ms, obstacles, found = [], [], [], []
     nominal = np.array([0.3, 0.0])
     for k, frame in enumerate(frames):
         arrival = time.monotonic()
@@ -175,6 +216,7 @@ def time_reference(frames: list[Any], params: Any, warmup: int) -> dict[str, Any
             samples.append((done - arrival) * 1e3)
             perception_ms.append((perceived - arrival) * 1e3)
             obstacles.append(len(nearest_list))
+            found.append(list(nearest))
     return {
         "frames": len(samples),
         "obstacles_per_frame": float(np.mean(obstacles)) if obstacles else 0.0,
@@ -183,7 +225,97 @@ def time_reference(frames: list[Any], params: Any, warmup: int) -> dict[str, Any
             "perception_to_force": latency.percentiles(samples),
         },
         "samples_ms": np.asarray(samples),
+        "nearest": found,
     }
+
+
+def same_nearest(a: list[Any], b: list[Any]) -> bool:
+    """Whether two frames' obstacle lists are the same obstacles: as many, and paired
+    (least total distance) within two voxels plus three noise sigmas at their distance."""
+    from scipy.optimize import linear_sum_assignment
+
+    from wallguard.benchmarks.perception import VOXEL, kinect_sigma
+
+    if len(a) != len(b):
+        return False
+    if not a:
+        return True
+    pa = np.asarray(a, dtype=np.float64).reshape(-1, 2)
+    pb = np.asarray(b, dtype=np.float64).reshape(-1, 2)
+    cost = np.linalg.norm(pa[:, None, :] - pb[None, :, :], axis=2)
+    rows, cols = linear_sum_assignment(cost)
+    reach = np.array([2 * VOXEL + 3 * kinect_sigma(float(np.linalg.norm(p))) for p in pa[rows]])
+    return bool(np.all(cost[rows, cols] <= reach))
+
+
+def compare_obstacles(
+    ours: dict[str, Any], reference: dict[str, Any], room: bool
+) -> dict[str, Any]:
+    """``same_obstacles`` of the two runs over the timed frames (see the module
+    docstring) and in how many frames each check held."""
+    from wallguard.benchmarks.perception import matches_truth
+
+    if room:
+        ours_ok = [matches_truth(n) for n in ours["nearest"]]
+        ref_ok = [matches_truth(n) for n in reference["nearest"]]
+        same = [x and y for x, y in zip(ours_ok, ref_ok)]
+        out: dict[str, Any] = {
+            "check": "both found exactly the room's obstacles",
+            "ours_found_all": all(ours_ok),
+            "reference_found_all": all(ref_ok),
+        }
+    else:
+        same = [same_nearest(x, y) for x, y in zip(ours["nearest"], reference["nearest"])]
+        out = {"check": "the same number of obstacles, nearest points paired"}
+    out.update({"same_obstacles": all(same), "same_frames": int(sum(same)), "frames": len(same)})
+    return out
+
+
+def appears_to_command(width: int, height: int, params: Any, threads: int = 1) -> dict[str, Any]:
+    """Frames and milliseconds from an obstacle appearing to the first change of the
+    command, through the loop (see the module docstring)."""
+    from wallguard.benchmarks.perception import ROOM, RoomObstacle
+
+    newcomer = RoomObstacle("cylinder", (0.6, 0.0), 0.7, radius=0.1)
+    before = room_frames(width, height, SETTLE_FRAMES, seed=1)
+    after = room_frames(
+        width, height, REACT_FRAMES, seed=2, room=(*ROOM, newcomer), start=SETTLE_FRAMES
+    )
+    loop, robot = _loop(before[0].sensor, params, threads)
+    ticks = []
+    for frame in [*before, *after]:
+        robot.observe(frame)
+        ticks.append(loop.tick(frame, time.monotonic()))
+    settled = ticks[SETTLE_FRAMES - 1].velocity
+    drift = max(
+        float(np.max(np.abs(t.velocity - settled)))
+        for t in ticks[SETTLE_FRAMES // 2 : SETTLE_FRAMES]
+    )
+    period = 1.0 / 30.0
+    out: dict[str, Any] = {
+        "appears_at_frame": SETTLE_FRAMES,
+        "obstacle": "cylinder r = 0.1 m, nearest point 0.5 m ahead (inside the 0.6 m outer wall)",
+        "frame_period_ms": period * 1e3,
+        "settled": drift <= COMMAND_EPSILON,
+        "frames": None,
+        "ms": None,
+    }
+    for k in range(SETTLE_FRAMES, len(ticks)):
+        if float(np.max(np.abs(ticks[k].velocity - settled))) > COMMAND_EPSILON:
+            lag = k - SETTLE_FRAMES
+            own = ticks[k].times.durations_ms()["arrival_to_command"]
+            out.update(
+                {
+                    "frames": lag,
+                    "ms": lag * period * 1e3 + own,
+                    "reacting_frame_arrival_to_command_ms": own,
+                    "command_before": [float(v) for v in settled],
+                    "command_after": [float(v) for v in ticks[k].velocity],
+                    "confirmed_obstacles_when_reacting": len(ticks[k].obstacles),
+                }
+            )
+            break
+    return out
 
 
 def histogram(results: dict[str, Any], path: Path) -> None:
@@ -223,6 +355,18 @@ def histogram(results: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
+def histogram_path(args: argparse.Namespace) -> Path | None:
+    """Where the histogram goes: ``--png``, else into ``--out``, else beside ``--json``,
+    else nowhere (never the current directory by default)."""
+    if args.png is not None:
+        return Path(args.png)
+    if args.out is not None:
+        return Path(args.out) / HISTOGRAM
+    if args.json is not None:
+        return Path(args.json).parent / HISTOGRAM
+    return None
+
+
 def run(args: argparse.Namespace) -> int:
     from avoidance import resolve_params
     from datasets.scene import load_scene
@@ -235,6 +379,7 @@ def run(args: argparse.Namespace) -> int:
         )
         raise OutputError(message)
     resolutions = [parse_resolution(r) for r in args.resolutions]
+    png = histogram_path(args)
     load_before = os.getloadavg()[0]
     scene = load_scene(args.scene) if args.scene else None
     params = resolve_params(args.params)
@@ -257,13 +402,21 @@ def run(args: argparse.Namespace) -> int:
             entry["open3d_reference"] = ref
             ours_p50 = entry["ours"]["latency_ms"]["perception_to_force"]["p50"]
             entry["speedup_p50"] = ref["latency_ms"]["perception_to_force"]["p50"] / ours_p50
+            entry["comparison"] = compare_obstacles(entry["ours"], ref, room=scene is None)
+            entry["same_obstacles"] = entry["comparison"]["same_obstacles"]
+        entry["appears_to_command"] = appears_to_command(width, height, params, args.threads)
         results[name] = entry
-    histogram(results, args.png)
+    if png is not None:
+        histogram(results, png)
     _print_table(results)
-    print(f"histogram: {args.png}", file=sys.stderr)
+    if png is not None:
+        print(f"histogram: {png}", file=sys.stderr)
+    else:
+        print("no histogram written (give --json, --out or --png)", file=sys.stderr)
+    load_after = os.getloadavg()[0]
     print(
-        f"load average (1 min) {load_before:.2f} before, {os.getloadavg()[0]:.2f} after, on {os.cpu_count()} CPUs: "
-        "a shared machine's figures spread; compare medians and the ratio",
+        f"load average (1 min) {load_before:.2f} before, {load_after:.2f} after, on "
+        f"{os.cpu_count()} CPUs: a shared machine's figures spread; compare medians and the ratio",
         file=sys.stderr,
     )
     if args.json is not None:
@@ -274,11 +427,12 @@ def run(args: argparse.Namespace) -> int:
             "params": args.params,
             "frames": args.frames,
             "threads": args.threads,
+            "histogram": str(png) if png is not None else None,
             "machine": {
                 "python": sys.version.split()[0],
                 "platform": platform.platform(),
                 "cpus": os.cpu_count(),
-                "load_average_1min_before_after": [load_before, os.getloadavg()[0]],
+                "load_average_1min_before_after": [load_before, load_after],
             },
             "note": "wall-clock on a shared machine: quote medians and ratios",
             "resolutions": {k: _strip_samples(v) for k, v in results.items()},
@@ -292,7 +446,7 @@ def _strip_samples(entry: dict[str, Any]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key, value in entry.items():
         if isinstance(value, dict):
-            out[key] = {k: v for k, v in value.items() if k != "samples_ms"}
+            out[key] = {k: v for k, v in value.items() if k not in ("samples_ms", "nearest")}
         else:
             out[key] = value
     return out
@@ -318,3 +472,17 @@ def _print_table(results: dict[str, Any]) -> None:
                 f"  {'open3d perception_to_force':<22}{p['p50']:9.3f}{p['p95']:9.3f}{p['p99']:9.3f}{p['max']:9.3f}"
             )
             print(f"  speed-up at p50: {entry['speedup_p50']:.1f}x")
+            c = entry["comparison"]
+            print(
+                f"  same obstacles ({c['check']}): {'yes' if c['same_obstacles'] else 'NO'} "
+                f"({c['same_frames']} of {c['frames']} frames)"
+            )
+        a = entry["appears_to_command"]
+        if a["frames"] is None:
+            print(f"  obstacle appears -> command: no change within {REACT_FRAMES} frames")
+        else:
+            print(
+                f"  obstacle appears -> first change of command: {a['frames']} frames, "
+                f"{a['ms']:.1f} ms ({a['frames']} x {a['frame_period_ms']:.1f} ms + "
+                f"{a['reacting_frame_arrival_to_command_ms']:.2f} ms that frame's arrival to command)"
+            )

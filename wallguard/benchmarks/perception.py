@@ -166,8 +166,11 @@ def room_sensor(width: int, height: int, focal: float) -> Any:
     )
 
 
-def render_room(sensor: Any, n_frames: int, seed: int = 0) -> list[npt.NDArray[np.uint16]]:
-    """``n_frames`` noisy uint16 (mm) depth frames of :data:`ROOM` seen by ``sensor``.
+def render_room(
+    sensor: Any, n_frames: int, seed: int = 0, room: tuple[RoomObstacle, ...] = ROOM
+) -> list[npt.NDArray[np.uint16]]:
+    """``n_frames`` noisy uint16 (mm) depth frames of ``room`` (default :data:`ROOM`)
+    seen by ``sensor``.
 
     Open3D's rays put pixel centres at u + 0.5, ours at u: its K gets cx + 0.5, cy + 0.5.
     Noise: sigma_z = 1.2 mm + 1.9 mm (z - 0.4 m)^2 (Kinect v1, Nguyen et al. 2012).
@@ -178,7 +181,7 @@ def render_room(sensor: Any, n_frames: int, seed: int = 0) -> list[npt.NDArray[n
     scene = o3d.t.geometry.RaycastingScene()
     floor = o3d.geometry.TriangleMesh.create_box(30.0, 30.0, 0.01)
     floor.translate((-15.0, -15.0, -0.01))
-    for mesh in [floor, *(o.mesh() for o in ROOM)]:
+    for mesh in [floor, *(o.mesh() for o in room)]:
         scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
     k = np.array([[intr.fx, 0.0, intr.cx + 0.5], [0.0, intr.fy, intr.cy + 0.5], [0.0, 0.0, 1.0]])
     base2optical = np.linalg.inv(sensor.mount.optical2base())
