@@ -18,10 +18,17 @@ from typing import Any
 from interfaces.errors import ValidationError
 
 
+def _format(value: float) -> str:
+    """``1000000`` for whole numbers below 1e15, else ``%g`` (``0.0001``, ``1.5708``, ``1e+300``)."""
+    if float(value).is_integer() and abs(value) < 1e15:
+        return str(int(value))
+    return f"{value:g}"
+
+
 def _bound(value: float, is_open: bool, side: str) -> str:
     if side == "low":
-        return f"{'>' if is_open else '>='} {value:g}"
-    return f"{'<' if is_open else '<='} {value:g}"
+        return f"{'>' if is_open else '>='} {_format(value)}"
+    return f"{'<' if is_open else '<='} {_format(value)}"
 
 
 def describe_range(

@@ -30,8 +30,10 @@ MAX_DURATION_S = 3600.0
 MAX_FRAMES = 1_000_000
 #: Image sides a renderer may be asked for, pixels (4K is 3840 x 2160).
 MIN_SIDE, MAX_SIDE = 8, 4096
-#: Random seeds: numpy's generators take non-negative integers; 2**63 - 1 is plenty.
-MAX_SEED = 2**63 - 1
+#: Robot damping B_e, N s/m (the paper's experiments use 1 to 6).
+MAX_B_E = 1000.0
+#: Random seeds: numpy's generators take non-negative integers; 32 bits are plenty.
+MAX_SEED = 2**32 - 1
 
 
 def _parse_float(text: str) -> float:
@@ -142,6 +144,31 @@ def number_list(
     return parse
 
 
+def resolution(text: str) -> tuple[int, int]:
+    """A ``type=`` for ``WIDTHxHEIGHT`` (``"320x240"``), each side in [MIN_SIDE, MAX_SIDE]."""
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError as exc:
+        message = f"must be WIDTHxHEIGHT in pixels (e.g. 320x240), got {text!r}"
+        raise argparse.ArgumentTypeError(message) from exc
+    for name, side in (("width", width), ("height", height)):
+        if not MIN_SIDE <= side <= MAX_SIDE:
+            message = f"the {name} must be {MIN_SIDE}..{MAX_SIDE} pixels, got {side} in {text!r}"
+            raise argparse.ArgumentTypeError(message)
+    return width, height
+
+
+def as_text(parse: Callable[[str], object]) -> Callable[[str], str]:
+    """The same check, handing on the text unchanged (for a command that parses it itself)."""
+
+    def check(text: str) -> str:
+        parse(text)
+        return text
+
+    check.__name__ = getattr(parse, "__name__", "value")
+    return check
+
+
 def frame_count(duration: float, fps: float, where: str) -> int:
     """Frames in ``duration`` seconds at ``fps``, or :class:`ValidationError` naming
     ``where`` when more than :data:`MAX_FRAMES` (checked before any frame is made)."""
@@ -156,16 +183,19 @@ def frame_count(duration: float, fps: float, where: str) -> int:
 
 
 __all__ = [
+    "MAX_B_E",
     "MAX_DURATION_S",
     "MAX_FPS",
     "MAX_FRAMES",
     "MAX_SEED",
     "MAX_SIDE",
     "MIN_SIDE",
+    "as_text",
     "frame_count",
     "integer",
     "number",
     "number_list",
     "output_folder",
+    "resolution",
     "seed",
 ]

@@ -171,7 +171,7 @@ cy = 239.5
         ),
         (
             SENSOR.format(extra="", fx="1e-300", mount="z = 0.5"),
-            r"\[intrinsics\]: Intrinsics.fx must be a finite number >= 1 and <= 1e\+06, got 1e-300",
+            r"\[intrinsics\]: Intrinsics.fx must be a finite number >= 1 and <= 1000000, got 1e-300",
         ),
         (
             SENSOR.format(extra="", fx="20.0", mount="z = 0.5"),

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 from typing import Any
+
+from wallguard.arguments import MAX_B_E, as_text, number, number_list, output_folder
 
 
 def register(sub: Any) -> None:
@@ -20,13 +21,18 @@ def register(sub: Any) -> None:
         ),
     )
     parser.add_argument("experiment", choices=("exp1", "exp2", "be-sweep"))
-    parser.add_argument("--out", required=True, type=Path, help="output folder")
+    parser.add_argument("--out", required=True, type=output_folder, help="output folder")
     parser.add_argument(
-        "--be", type=float, help="robot damping B_e [N s/m] (default: the preset's)"
+        "--be",
+        type=number(0.0, MAX_B_E, low_open=True, unit="N s/m"),
+        help="robot damping B_e [N s/m] (default: the preset's)",
     )
     parser.add_argument("--robot", choices=("pointmass", "diffdrive"), default="pointmass")
     parser.add_argument(
-        "--values", default="0.5,1,1.5,2,3,4,6", help="be-sweep: comma-separated B_e values"
+        "--values",
+        default="0.5,1,1.5,2,3,4,6",
+        type=as_text(number_list(0.0, MAX_B_E, low_open=True, max_items=100)),
+        help="be-sweep: comma-separated B_e values, each > 0 and <= 1000 N s/m",
     )
     parser.set_defaults(handler=run)
 

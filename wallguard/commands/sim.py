@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 from typing import Any
+
+from wallguard.arguments import MAX_B_E, MAX_FPS, as_text, number, output_folder, resolution, seed
 
 
 def register(sub: Any) -> None:
@@ -20,7 +21,7 @@ def register(sub: Any) -> None:
     parser.add_argument(
         "scene", help="scene file, or the name of a shipped scene (e.g. paper_exp1)"
     )
-    parser.add_argument("--out", required=True, type=Path, help="output folder")
+    parser.add_argument("--out", required=True, type=output_folder, help="output folder")
     add_model_arguments(parser)
     parser.add_argument(
         "--robot",
@@ -40,12 +41,20 @@ def register(sub: Any) -> None:
         "--sensor", default="realsense-d435", help="--perception depth: camera preset or file"
     )
     parser.add_argument(
-        "--resolution", default="320x240", help="--perception depth: WIDTHxHEIGHT rendered"
+        "--resolution",
+        default="320x240",
+        type=as_text(resolution),
+        help="--perception depth: WIDTHxHEIGHT rendered (8..4096 pixels each)",
     )
     parser.add_argument(
-        "--rate", type=float, default=15.0, help="--perception depth: frames per second"
+        "--rate",
+        type=number(0.0, MAX_FPS, low_open=True, unit="frames/s"),
+        default=15.0,
+        help="--perception depth: frames per second",
     )
-    parser.add_argument("--seed", type=int, default=0, help="--perception depth: noise seed")
+    parser.add_argument(
+        "--seed", type=seed, default=0, help="--perception depth: noise seed (>= 0)"
+    )
     parser.add_argument(
         "--plots", action="store_true", help="also write path.png and timeseries.png"
     )
@@ -57,7 +66,11 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
         "--params",
         help="parameter preset (paper-exp1, paper-exp2) or TOML file; default: the scene's",
     )
-    parser.add_argument("--be", type=float, help="override the robot damping B_e [N s/m]")
+    parser.add_argument(
+        "--be",
+        type=number(0.0, MAX_B_E, low_open=True, unit="N s/m"),
+        help="override the robot damping B_e [N s/m]",
+    )
     parser.add_argument(
         "--layering", choices=("exclusive", "cumulative"), help="override the layering"
     )
