@@ -4,17 +4,22 @@ The core packages (``interfaces``, ``datasets``, ``perception``, ``avoidance``, 
 never import this package; it sits on top of them. What lives where:
 
 * ``cli`` and ``__main__``: the ``wallguard`` command, which only registers the
-  sub-commands (``wallguard --help`` imports nothing heavy);
+  sub-commands (``wallguard --help`` imports nothing heavy); ``arguments``: the bounded
+  option types every command parses its numbers with;
 * ``commands/``: one module per sub-command (``sim``, ``paper``, ``render``, ``perceive``,
-  ``process``, ``live``, ``drive``, ``emulate``, ``bench``, ``demo``), each a
+  ``process``, ``live``, ``drive``, ``emulate``, ``bench``, ``eval``, ``demo``), each a
   ``register(subparsers)`` and a ``run(args) -> int`` that parses, sets up, runs and
   summarises, importing what it needs inside ``run``;
 * ``runtime/``: the one loop every run goes through and its back-ends: ``loop`` (``Loop``,
   ``Tick``, ``run_live``), ``frame_sources`` (frames in time: rendered, replayed, RealSense),
-  ``perceivers`` (frame -> obstacles: the pipeline, the scene oracle, recorded truth),
-  ``robot_backends`` (where wheel speeds go: simulated drives, the Create 2, none),
-  ``operators`` (the operator's intent X'_e), ``session`` (``--sensor``/``--robot``
-  specifications assembled into a run), ``stamps`` (per-frame latency stamps);
+  ``multisensor`` (several sensors merged), ``perceivers`` (frame -> obstacles: the
+  pipeline, the scene oracle, recorded truth), ``robot_backends`` (where wheel speeds go:
+  simulated drives, the Create 2, none), ``operators`` and ``joystick`` (the operator's
+  intent X'_e), ``signals`` (every catchable signal stops the robot as Ctrl-C does),
+  ``session`` (``--sensor``/``--robot`` specifications assembled into a run), ``stamps``
+  (per-frame latency stamps);
+* ``evaluation/``: scenario suites, simulated operators, baselines and metrics
+  (``wallguard eval``); ``tuning/``: the parameter search over a suite;
 * ``benchmarks/``: one module per ``wallguard bench`` target (printed medians and ratios,
   never timed tests);
 * top-level modules: ``sim`` (closed-loop simulation of a scene: ``simulate``,
