@@ -68,6 +68,7 @@ from interfaces.scene import (
     Scene,
     SceneObstacle,
 )
+from interfaces.validation import check_number
 
 #: Folder of the scene files shipped with WallGuard.
 SCENES_DIR = Path(__file__).resolve().parent / "scenes"
@@ -135,26 +136,46 @@ def load_scene(path: str | Path) -> Scene:
     return scene_from_dict(data, where=str(p), base_dir=p.parent, default_name=p.stem)
 
 
+#: Bounds of a scene's quantities (checked on load, before anything runs): coordinates
+#: within a kilometre of the origin; speeds up to 10 m/s (indoors a person runs at 5);
+#: sizes up to 100 m (the robot's up to 5 m); angles within 1000 rad.
+MAX_COORD = 1000.0
+MAX_SPEED = 10.0
+MAX_SIZE = 100.0
+MAX_ROBOT_SIZE = 5.0
+MAX_ANGLE = 1000.0
+#: Simulated time: at most an hour, steps from 0.1 ms to 1 s, at most a million steps.
+MAX_DURATION = 3600.0
+MIN_DT, MAX_DT = 1e-4, 1.0
+MAX_STEPS = 1_000_000
+
+
 def _num(
-    where: str, key: str, value: Any, *, positive: bool = False, min_value: float | None = None
+    where: str,
+    key: str,
+    value: Any,
+    *,
+    positive: bool = False,
+    min_value: float | None = None,
+    limit: float = MAX_COORD,
 ) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        message = f"{where}: field {key!r} must be a finite number, got {value!r}"
-        raise SceneFileError(message)
-    if positive and value <= 0:
-        message = f"{where}: field {key!r} must be > 0, got {value!r}"
-        raise SceneFileError(message)
-    if min_value is not None and value < min_value:
-        message = f"{where}: field {key!r} must be >= {min_value}, got {value!r}"
-        raise SceneFileError(message)
-    return float(value)
+    """A finite number within +-``limit`` (> 0 if ``positive``, >= ``min_value`` if given)."""
+    low = 0.0 if positive else (min_value if min_value is not None else -limit)
+    return check_number(
+        f"{where}: field {key!r}",
+        value,
+        low=low,
+        low_open=positive,
+        high=limit,
+        error=SceneFileError,
+    )
 
 
-def _vec(where: str, key: str, value: Any, n: int) -> tuple[float, ...]:
+def _vec(where: str, key: str, value: Any, n: int, limit: float = MAX_COORD) -> tuple[float, ...]:
     if not isinstance(value, (list, tuple)) or len(value) != n:
         message = f"{where}: field {key!r} must be a list of {n} numbers, got {value!r}"
         raise SceneFileError(message)
-    return tuple(_num(where, f"{key}[{i}]", v) for i, v in enumerate(value))
+    return tuple(_num(where, f"{key}[{i}]", v, limit=limit) for i, v in enumerate(value))
 
 
 def _check_fields(where: str, table: dict[str, Any], allowed: set[str], required: set[str]) -> None:
@@ -192,22 +213,26 @@ def _robot_from_dict(where: str, table: Any) -> RobotSpec:
         if "velocity" not in table:
             message = f"{w}: mode 'constant' needs field 'velocity' = [vx, vy]"
             raise SceneFileError(message)
-        vx, vy = _vec(w, "velocity", table["velocity"], 2)
+        vx, vy = _vec(w, "velocity", table["velocity"], 2, limit=MAX_SPEED)
         velocity = (vx, vy)
     speed_default = math.hypot(*velocity) if velocity is not None else 0.2
     return RobotSpec(
         x=_num(w, "x", table.get("x", 0.0)),
         y=_num(w, "y", table.get("y", 0.0)),
-        theta=_num(w, "theta", table.get("theta", 0.0)),
-        radius=_num(w, "radius", table.get("radius", 0.17), positive=True),
-        height=_num(w, "height", table.get("height", 0.1), positive=True),
-        speed=_num(w, "speed", table.get("speed", speed_default), min_value=0.0),
+        theta=_num(w, "theta", table.get("theta", 0.0), limit=MAX_ANGLE),
+        radius=_num(w, "radius", table.get("radius", 0.17), positive=True, limit=MAX_ROBOT_SIZE),
+        height=_num(w, "height", table.get("height", 0.1), positive=True, limit=MAX_ROBOT_SIZE),
+        speed=_num(w, "speed", table.get("speed", speed_default), min_value=0.0, limit=MAX_SPEED),
         mode=mode,
         goal=goal,
         velocity=velocity,
-        goal_tolerance=_num(w, "goal_tolerance", table.get("goal_tolerance", 0.1), positive=True),
-        max_speed=_num(w, "max_speed", table.get("max_speed", 1.0), positive=True),
-        wheel_base=_num(w, "wheel_base", table.get("wheel_base", 0.235), positive=True),
+        goal_tolerance=_num(
+            w, "goal_tolerance", table.get("goal_tolerance", 0.1), positive=True, limit=MAX_SIZE
+        ),
+        max_speed=_num(w, "max_speed", table.get("max_speed", 1.0), positive=True, limit=MAX_SPEED),
+        wheel_base=_num(
+            w, "wheel_base", table.get("wheel_base", 0.235), positive=True, limit=MAX_ROBOT_SIZE
+        ),
     )
 
 
@@ -225,9 +250,9 @@ def _obstacle_from_dict(where: str, table: Any, base_dir: Path | None) -> SceneO
     if not isinstance(name, str):
         message = f"{where}: field 'name' must be a string, got {name!r}"
         raise SceneFileError(message)
-    vx, vy = _vec(where, "velocity", table.get("velocity", [0.0, 0.0]), 2)
+    vx, vy = _vec(where, "velocity", table.get("velocity", [0.0, 0.0]), 2, limit=MAX_SPEED)
     velocity = (vx, vy)
-    height = _num(where, "height", table.get("height", 0.5), positive=True)
+    height = _num(where, "height", table.get("height", 0.5), positive=True, limit=MAX_SIZE)
     if kind == "point":
         px, py = _vec(where, "position", table["position"], 2)
         return PointObstacle(
@@ -235,7 +260,7 @@ def _obstacle_from_dict(where: str, table: Any, base_dir: Path | None) -> SceneO
             height=height,
             velocity=velocity,
             render_radius=_num(
-                where, "render_radius", table.get("render_radius", 0.02), positive=True
+                where, "render_radius", table.get("render_radius", 0.02), positive=True, limit=10.0
             ),
             name=name,
         )
@@ -243,21 +268,21 @@ def _obstacle_from_dict(where: str, table: Any, base_dir: Path | None) -> SceneO
         cx, cy = _vec(where, "center", table["center"], 2)
         return CircleObstacle(
             center=(cx, cy),
-            radius=_num(where, "radius", table["radius"], positive=True),
+            radius=_num(where, "radius", table["radius"], positive=True, limit=MAX_SIZE),
             height=height,
             velocity=velocity,
             name=name,
         )
     if kind == "box":
         cx, cy = _vec(where, "center", table["center"], 2)
-        sx, sy = _vec(where, "size", table["size"], 2)
+        sx, sy = _vec(where, "size", table["size"], 2, limit=MAX_SIZE)
         if sx <= 0 or sy <= 0:
             message = f"{where}: field 'size' must be two lengths > 0, got {table['size']!r}"
             raise SceneFileError(message)
         return BoxObstacle(
             center=(cx, cy),
             size=(sx, sy),
-            yaw=_num(where, "yaw", table.get("yaw", 0.0)),
+            yaw=_num(where, "yaw", table.get("yaw", 0.0), limit=MAX_ANGLE),
             height=height,
             velocity=velocity,
             name=name,
@@ -280,8 +305,8 @@ def _obstacle_from_dict(where: str, table: Any, base_dir: Path | None) -> SceneO
     obstacle = MeshObstacle(
         path=str(mesh_path.resolve()),
         position=(px, py, pz),
-        yaw=_num(where, "yaw", table.get("yaw", 0.0)),
-        scale=_num(where, "scale", table.get("scale", 1.0), positive=True),
+        yaw=_num(where, "yaw", table.get("yaw", 0.0), limit=MAX_ANGLE),
+        scale=_num(where, "scale", table.get("scale", 1.0), positive=True, limit=1000.0),
         velocity=velocity,
         name=name,
     )
@@ -337,8 +362,16 @@ def scene_from_dict(
     if not isinstance(name, str):
         message = f"{where}: field 'name' must be a string, got {name!r}"
         raise SceneFileError(message)
-    duration = _num(where, "duration", data.get("duration", 20.0), positive=True)
-    dt = _num(where, "dt", data.get("dt", 0.01), positive=True)
+    duration = _num(
+        where, "duration", data.get("duration", 20.0), positive=True, limit=MAX_DURATION
+    )
+    dt = _num(where, "dt", data.get("dt", 0.01), min_value=MIN_DT, limit=MAX_DT)
+    if duration / dt > MAX_STEPS:
+        message = (
+            f"{where}: 'duration' / 'dt' = {duration:g} s / {dt:g} s is {duration / dt:.3g} "
+            f"steps; at most {MAX_STEPS:,} (lengthen 'dt' or shorten 'duration')"
+        )
+        raise SceneFileError(message)
     if dt > duration:
         message = f"{where}: 'dt' ({dt}) must not exceed 'duration' ({duration})"
         raise SceneFileError(message)

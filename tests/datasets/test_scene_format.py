@@ -79,7 +79,10 @@ def test_the_same_structure_as_json_gives_the_same_scene(scene_path, tmp_path):
         ('[robot]\nmode = "constant"\n', "mode 'constant' needs field 'velocity'"),
         ('[robot]\nmode = "walk"\n', "field 'mode' must be 'goal' or 'constant'"),
         ("[robot]\ngoal = [1.0]\n", "field 'goal' must be a list of 2 numbers"),
-        ("[robot]\ngoal = [1, 0]\nradius = -0.1\n", "field 'radius' must be > 0"),
+        (
+            "[robot]\ngoal = [1, 0]\nradius = -0.1\n",
+            "field 'radius' must be a finite number > 0 and <= 5, got -0.1",
+        ),
         (
             '[robot]\ngoal = [1, 0]\n[[obstacles]]\nkind = "cone"\n',
             "obstacles[0]: field 'kind' must be one of",
@@ -103,7 +106,33 @@ def test_the_same_structure_as_json_gives_the_same_scene(scene_path, tmp_path):
         ("robot = [\n", "not valid TOML"),
         (
             "dt = 2.0\nduration = 1.0\n[robot]\ngoal = [1, 0]\n",
-            "'dt' (2.0) must not exceed 'duration'",
+            "field 'dt' must be a finite number >= 0.0001 and <= 1, got 2.0",
+        ),
+        (
+            "dt = 0.5\nduration = 0.2\n[robot]\ngoal = [1, 0]\n",
+            "'dt' (0.5) must not exceed 'duration'",
+        ),
+        (
+            "duration = 1e12\n[robot]\ngoal = [1, 0]\n",
+            "field 'duration' must be a finite number > 0 and <= 3600, got 1000000000000.0",
+        ),
+        ("dt = 1e-9\n[robot]\ngoal = [1, 0]\n", "field 'dt' must be a finite number >= 0.0001"),
+        (
+            "dt = 0.001\nduration = 3000.0\n[robot]\ngoal = [1, 0]\n",
+            "'duration' / 'dt' = 3000 s / 0.001 s is 3e+06 steps; at most 1,000,000",
+        ),
+        (
+            '[robot]\nmode = "constant"\nvelocity = [200.0, 0.0]\n',
+            "[robot]: field 'velocity[0]' must be a finite number >= -10 and <= 10, got 200.0",
+        ),
+        ("[robot]\ngoal = [1e300, 0]\n", "field 'goal[0]' must be a finite number >= -1000"),
+        (
+            '[robot]\ngoal = [1, 0]\n[[obstacles]]\nkind = "circle"\ncenter = [1, 1]\nradius = 1e300\n',
+            "obstacles[0]: field 'radius' must be a finite number > 0 and <= 100, got 1e+300",
+        ),
+        (
+            '[robot]\ngoal = [1, 0]\n[[obstacles]]\nkind = "point"\nposition = [1, 1]\nvelocity = [0, -1e9]\n',
+            "obstacles[0]: field 'velocity[1]' must be a finite number >= -10 and <= 10",
         ),
     ],
 )
