@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import shlex
+import struct
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
@@ -43,6 +44,11 @@ from interfaces.sensor import (
     SensorDescription,
     rpy_to_matrix,
 )
+
+
+class BagReadError(RecordingError):
+    """A bag is damaged: from some message on, its records cannot be read."""
+
 
 SCAN = "sensor_msgs/msg/LaserScan"
 CLOUD = "sensor_msgs/msg/PointCloud2"
@@ -389,7 +395,7 @@ class RosbagSource(FrameSource):
         try:
             self._reader = AnyReader([p], default_typestore=_typestore())
             self._reader.open()
-        except (AnyReaderError, OSError, ValueError) as exc:
+        except (AnyReaderError, OSError, ValueError, struct.error) as exc:
             message = f"{p}: cannot open as a ROS bag ({exc})"
             raise RecordingError(message) from exc
         self._connections_all = list(self._reader.connections)
@@ -430,7 +436,7 @@ class RosbagSource(FrameSource):
         transforms: Transforms = {}
         for c in self._connections_all:
             if c.msgtype == TF_STATIC and c.topic.endswith("tf_static"):
-                for conn, _, raw in self._reader.messages(connections=[c]):
+                for conn, _, raw in self._messages([c], c.topic):
                     transforms.update(
                         _tf_message_transforms(self._reader.deserialize(raw, conn.msgtype))
                     )
@@ -448,7 +454,7 @@ class RosbagSource(FrameSource):
         for c in self._connections_all:
             if c.msgtype == CAMERA_INFO:
                 namespace = c.topic.rsplit("/", 1)[0]
-                for conn, _, raw in self._reader.messages(connections=[c]):
+                for conn, _, raw in self._messages([c], c.topic):
                     out.setdefault(namespace, self._reader.deserialize(raw, conn.msgtype))
                     break
         return out
@@ -553,7 +559,7 @@ class RosbagSource(FrameSource):
         for c in self._connections:
             if c.topic in self._sensors:
                 continue
-            for conn, _, raw in self._reader.messages(connections=[c]):
+            for conn, _, raw in self._messages([c], c.topic):
                 msg = self._reader.deserialize(raw, conn.msgtype)
                 self._sensor_for(c.topic, c.msgtype, msg, f"{self.bag} topic {c.topic}")
                 break
@@ -568,11 +574,43 @@ class RosbagSource(FrameSource):
         if was_open:
             self._reader.close()
 
+    def _messages(self, connections: Sequence[Any], what: str) -> Iterator[tuple[Any, int, bytes]]:
+        """``(connection, bag time, raw bytes)`` of ``connections`` in bag order, as the
+        rosbags reader gives them; a damaged bag (rosbags' ``ReaderError``, or a record
+        that cannot be unpacked) raises :class:`BagReadError` naming the bag, how many
+        messages of ``what`` were read and why."""
+        messages = self._reader.messages(connections=connections)
+        n = 0
+        while True:
+            try:
+                item = next(messages)
+            except StopIteration:
+                return
+            except Exception as exc:  # rosbags raises ReaderError, struct.error, ...
+                message = (
+                    f"{self.bag}: damaged after {n} messages of {what}, the rest cannot be "
+                    f"read ({type(exc).__name__}: {exc})"
+                )
+                raise BagReadError(message) from exc
+            n += 1
+            yield item
+
     def _frames(self) -> Iterator[Frame]:
         counters = dict.fromkeys(self.topics, 0)
+        try:
+            yield from self._frames_of(counters)
+        except BagReadError as exc:
+            # nothing after the damage can be read: with skip_bad, one skip for the rest
+            done = sum(counters.values())
+            total = len(self)
+            where = f"{self.bag} message {done} (of {total} on {', '.join(self.topics)})"
+            reason = str(exc).removeprefix(f"{self.bag}: ")
+            self._bad(where, f"{reason}; the remaining {total - done} messages are skipped", exc)
+
+    def _frames_of(self, counters: dict[str, int]) -> Iterator[Frame]:
         last: dict[str, float] = {}
         index = 0
-        for conn, bag_time, raw in self._reader.messages(connections=self._connections):
+        for conn, bag_time, raw in self._messages(self._connections, ", ".join(self.topics)):
             topic = conn.topic
             n = counters[topic]
             counters[topic] += 1
@@ -650,13 +688,14 @@ def bag_topics(path: str | Path) -> dict[str, str]:
     try:
         with AnyReader([Path(path)], default_typestore=_typestore()) as reader:
             return {c.topic: c.msgtype for c in reader.connections}
-    except (AnyReaderError, OSError, ValueError) as exc:
+    except (AnyReaderError, OSError, ValueError, struct.error) as exc:
         message = f"{path}: cannot open as a ROS bag ({exc})"
         raise RecordingError(message) from exc
 
 
 __all__ = [
     "FRAME_TYPES",
+    "BagReadError",
     "RosbagSource",
     "bag_topics",
     "choose_base_frame",

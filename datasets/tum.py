@@ -24,10 +24,14 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 import shutil
 import tempfile
-from collections.abc import Iterator
+from collections import deque
+from collections.abc import Callable, Iterator
+from contextlib import closing
+from itertools import islice
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -40,6 +44,7 @@ from datasets.reader import FrameSource
 from datasets.truth import FrameTruth
 from interfaces.frames import DepthFrame, Frame, ScanFrame
 from interfaces.sensor import Intrinsics, SensorDescription, SensorFileError
+from interfaces.validation import check_integer
 
 #: Intrinsics of the TUM RGB-D cameras (depth registered to RGB: the RGB intrinsics).
 FREIBURG_INTRINSICS = {
@@ -55,6 +60,15 @@ TUM_DEPTH_SCALE = 5000.0
 DEFAULT_MAX_DIFFERENCE = 0.02
 
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+#: Most PNG decoding threads a sequence reader starts by default.
+MAX_DEFAULT_DECODE_THREADS = 4
+
+
+def default_decode_threads() -> int:
+    """PNG decoding threads of a :class:`TumSequence` by default: one per CPU core
+    beside the caller's thread, at least one, at most :data:`MAX_DEFAULT_DECODE_THREADS`."""
+    cores = os.cpu_count() or 1
+    return max(1, min(MAX_DEFAULT_DECODE_THREADS, cores - 1))
 
 
 class OutputExistsError(DatasetError, FileExistsError):
@@ -379,9 +393,17 @@ class TumSequence(FrameSource):
         max_difference: seconds; a ground-truth pose farther in time from a frame is
             not attached to it.
 
+        decode_threads: PNG decoding threads working ahead of the consumer, in order
+            (OpenCV releases the GIL while it decodes, so decoding overlaps with what
+            the caller does with each frame); at most ``2 * decode_threads`` frames are
+            decoded ahead. None: :func:`default_decode_threads`; 0: decode each frame
+            in the caller's thread when it is asked for.
+
     Each frame's ``meta`` holds ``file`` and ``line`` (where it came from), and where
     available ``optical2world`` / ``body2world`` (4, 4), ``truth``
     (:class:`datasets.truth.FrameTruth`) and ``labels`` (path of the label PNG).
+    The frames, their order and the errors (and skips) are the same with any number of
+    decoding threads.
     """
 
     kind = "tum"
@@ -392,9 +414,13 @@ class TumSequence(FrameSource):
         sensor: SensorDescription | None = None,
         skip_bad: bool = False,
         max_difference: float = DEFAULT_MAX_DIFFERENCE,
+        decode_threads: int | None = None,
     ) -> None:
         folder = Path(path)
         super().__init__(str(folder), skip_bad)
+        threads = default_decode_threads() if decode_threads is None else decode_threads
+        check_integer("TumSequence.decode_threads", threads, low=0, high=64)
+        self.decode_threads = int(threads)
         if not folder.is_dir():
             message = f"sequence folder not found: {str(folder)!r}"
             raise FileNotFoundError(message)
@@ -550,43 +576,72 @@ class TumSequence(FrameSource):
         """The frames' timestamps, seconds, as listed."""
         return [t for _, t, _ in self._entries]
 
+    def _decoded(self) -> Iterator[tuple[Callable[[], npt.NDArray[np.uint16]], Path]]:
+        """Per depth entry, in order: a call that returns its decoded image (or raises
+        what :func:`read_depth_png` raises), and the file. With decoding threads the
+        images are decoded ahead in a bounded window."""
+        files = [self.folder / fields[0] for _, _, fields in self._entries]
+        if self.decode_threads == 0:
+            for file in files:
+                yield (lambda f=file: read_depth_png(f)), file
+            return
+        from concurrent.futures import Future, ThreadPoolExecutor
+
+        window = 2 * self.decode_threads
+        pool = ThreadPoolExecutor(self.decode_threads, thread_name_prefix="tum-decode")
+        pending: deque[tuple[Future[npt.NDArray[np.uint16]], Path]] = deque()
+        try:
+            upcoming = iter(files)
+            for file in islice(upcoming, window):
+                pending.append((pool.submit(read_depth_png, file), file))
+            while pending:
+                future, file = pending.popleft()
+                for ahead in islice(upcoming, 1):
+                    pending.append((pool.submit(read_depth_png, ahead), ahead))
+                yield future.result, file
+        finally:
+            # the consumer stopped (or failed): drop what was queued, wait for the rest
+            pool.shutdown(wait=True, cancel_futures=True)
+
     def _frames(self) -> Iterator[Frame]:
         if self.index_file.name == "scans.txt":
             yield from self._scan_frames()
             return
         intr = self._sensor.intrinsics
         assert intr is not None
-        for index, (number, timestamp, fields) in enumerate(self._entries):
-            where = f"{self.index_file} line {number}"
-            file = self.folder / fields[0]
-            try:
-                depth = read_depth_png(file)
-            except FileNotFoundError as exc:
-                self._bad(where, f"{fields[0]!r} disappeared while reading", exc)
-                continue
-            except RecordingError as exc:
-                self._bad(where, str(exc), exc)
-                continue
-            if depth.shape != (intr.height, intr.width):
-                self._bad(
-                    where,
-                    f"{fields[0]!r} is {depth.shape[1]}x{depth.shape[0]}, the sensor is "
-                    f"{intr.width}x{intr.height}",
+        with closing(self._decoded()) as decoded:  # its threads end with the iteration
+            for index, ((number, timestamp, fields), (image, file)) in enumerate(
+                zip(self._entries, decoded)
+            ):
+                where = f"{self.index_file} line {number}"
+                try:
+                    depth = image()
+                except FileNotFoundError as exc:
+                    self._bad(where, f"{fields[0]!r} disappeared while reading", exc)
+                    continue
+                except RecordingError as exc:
+                    self._bad(where, str(exc), exc)
+                    continue
+                if depth.shape != (intr.height, intr.width):
+                    self._bad(
+                        where,
+                        f"{fields[0]!r} is {depth.shape[1]}x{depth.shape[0]}, the sensor is "
+                        f"{intr.width}x{intr.height}",
+                    )
+                    continue
+                meta: dict[str, Any] = {"file": str(file), "line": number, "source": self.kind}
+                pose = self._pose_at(timestamp)
+                if pose is not None:
+                    meta["optical2world"] = pose
+                truth = self._truth.get(f"{timestamp:.6f}")
+                if truth is not None:
+                    meta["truth"] = truth
+                labels = self.folder / "labels" / Path(fields[0]).name
+                if labels.is_file():
+                    meta["labels"] = str(labels)
+                yield DepthFrame(
+                    timestamp=timestamp, depth=depth, sensor=self._sensor, index=index, meta=meta
                 )
-                continue
-            meta: dict[str, Any] = {"file": str(file), "line": number, "source": self.kind}
-            pose = self._pose_at(timestamp)
-            if pose is not None:
-                meta["optical2world"] = pose
-            truth = self._truth.get(f"{timestamp:.6f}")
-            if truth is not None:
-                meta["truth"] = truth
-            labels = self.folder / "labels" / Path(fields[0]).name
-            if labels.is_file():
-                meta["labels"] = str(labels)
-            yield DepthFrame(
-                timestamp=timestamp, depth=depth, sensor=self._sensor, index=index, meta=meta
-            )
 
     def _scan_frames(self) -> Iterator[Frame]:
         scan = self._sensor.scan
@@ -635,6 +690,7 @@ __all__ = [
     "OutputExistsError",
     "SequenceWriter",
     "TumSequence",
+    "default_decode_threads",
     "depth_to_raw",
     "matrix_to_quaternion",
     "pose_matrix",

@@ -443,3 +443,67 @@ def test_arbitrary_static_transform_arguments_raise_only_recording_errors(tmp_pa
     for parent, child2parent in transforms.values():
         assert isinstance(parent, str) and child2parent.shape == (4, 4)
         assert np.all(np.isfinite(child2parent))
+
+
+def write_scan_bag(path: Path, n: int = 24) -> list[int]:
+    """A ROS 1 bag of ``n`` LaserScans in several small chunks; returns the byte offsets
+    of its chunk records."""
+    from rosbags.rosbag1 import Writer
+
+    t = ROS1.types
+    writer = Writer(path)
+    writer.chunk_threshold = 3000  # a few scans per chunk
+    with writer:
+        conn = writer.add_connection("/scan", "sensor_msgs/msg/LaserScan", typestore=ROS1)
+        for i in range(n):
+            stamp = 10.0 + 0.1 * i
+            sec = int(stamp)
+            header = t["std_msgs/msg/Header"](
+                seq=i,
+                stamp=t["builtin_interfaces/msg/Time"](sec=sec, nanosec=round((stamp - sec) * 1e9)),
+                frame_id="laser",
+            )
+            msg = t["sensor_msgs/msg/LaserScan"](
+                header=header,
+                angle_min=-1.0,
+                angle_max=1.0,
+                angle_increment=0.01,
+                time_increment=0.0,
+                scan_time=0.1,
+                range_min=0.05,
+                range_max=8.0,
+                ranges=np.full(201, 2.0, dtype=np.float32),
+                intensities=np.zeros(0, dtype=np.float32),
+            )
+            data = ROS1.serialize_ros1(msg, "sensor_msgs/msg/LaserScan")
+            writer.write(conn, round(stamp * 1e9), data)
+    raw = path.read_bytes()
+    chunks, at = [], raw.find(b"op=\x05")
+    while at >= 0:
+        chunks.append(at)
+        at = raw.find(b"op=\x05", at + 1)
+    return chunks
+
+
+def damage_bag(path: Path, chunks: list[int]) -> None:
+    """Overwrite a message record header in the bag's fourth chunk (rosbags: 'ReaderError:
+    Header field could not be parsed')."""
+    raw = bytearray(path.read_bytes())
+    raw[chunks[3] + 60 : chunks[3] + 68] = b"\xff" * 8
+    path.write_bytes(bytes(raw))
+
+
+def test_a_damaged_bag_is_an_error_naming_it_or_with_skip_bad_its_rest_is_one_skip(tmp_path):
+    path = tmp_path / "damaged.bag"
+    chunks = write_scan_bag(path)
+    assert len(chunks) >= 5
+    assert len(list(RosbagSource(path))) == 24  # intact, every scan reads
+    damage_bag(path, chunks)
+    with pytest.raises(RecordingError, match=r"damaged\.bag message \d+ .*damaged after \d+"):
+        list(RosbagSource(path))
+    source = RosbagSource(path, skip_bad=True)
+    frames = list(source)
+    assert 0 < len(frames) < 24
+    (skip,) = source.skipped
+    assert f"message {len(frames)} (of 24 on /scan)" in skip.where
+    assert f"the remaining {24 - len(frames)} messages are skipped" in skip.reason
