@@ -1,5 +1,7 @@
 """The tuning search space makes only valid models, and the front and its knee are what they say."""
 
+import itertools
+
 import optuna
 import pytest
 
@@ -20,7 +22,7 @@ def test_every_sampled_trial_is_a_valid_model_with_decreasing_walls() -> None:
         radii = candidate.params.radii
         assert radii[0] <= space.outer_radius[1]
         assert radii[-1] >= space.min_inner_radius
-        assert all(a > b for a, b in zip(radii, radii[1:]))
+        assert all(a > b for a, b in itertools.pairwise(radii))
         b_e = candidate.params.robot.damping[0]
         for layer in candidate.params.layers:
             assert layer.stiffness[0] / (layer.damping[0] + b_e) <= MAX_STIFFNESS_RATE

@@ -16,7 +16,7 @@ evaluated parameter sets does not depend on where it was interrupted.
 
 The sampler is seeded. TPE runs with ``constant_liar=True`` (batches of parallel trials
 would otherwise repeat suggestions; optuna #4714); NSGA-II is offered for larger studies.
-Both see the constraint through ``constraints_func``.
+Both see the constraint through ``Trial.set_constraint``.
 """
 
 from __future__ import annotations
@@ -74,7 +74,7 @@ def score(rows: Sequence[Row]) -> TrialScore:
     """The trial's :class:`TrialScore` from its metric rows (one per scenario run).
 
     A row needs ``success``, ``collision`` (contact while moving), ``time_to_goal_s``,
-    ``time_limit_s`` and ``rms_jerk_mps3``.
+    ``time_limit_s`` (or ``time_s``, how long the run lasted) and ``rms_jerk_mps3``.
     """
     if not rows:
         message = "score: a trial needs at least one scenario run"
@@ -84,7 +84,8 @@ def score(rows: Sequence[Row]) -> TrialScore:
     times = []
     jerks = []
     for r in rows:
-        limit = _number(r, "time_limit_s", 60.0)
+        # the time limit where the row has it, else how long the run lasted
+        limit = _number(r, "time_limit_s", _number(r, "time_s", 60.0))
         ok = _flag(r, "success")
         times.append(_number(r, "time_to_goal_s", limit) if ok else limit)
         jerks.append(_number(r, "rms_jerk_mps3", 0.0))
@@ -98,11 +99,6 @@ def score(rows: Sequence[Row]) -> TrialScore:
     )
 
 
-def _constraints(trial: Any) -> Sequence[float]:
-    """Optuna's constraints_func: feasible when every value is <= 0."""
-    return (float(trial.user_attrs.get(CONSTRAINT_ATTR, 1.0)),)
-
-
 def make_sampler(name: SamplerName, seed: int, population: int = 24) -> Any:
     import optuna
 
@@ -111,13 +107,10 @@ def make_sampler(name: SamplerName, seed: int, population: int = 24) -> Any:
             seed=seed,
             multivariate=True,
             constant_liar=True,
-            constraints_func=_constraints,
             n_startup_trials=min(10, population),
         )
     if name == "nsga2":
-        return optuna.samplers.NSGAIISampler(
-            seed=seed, population_size=population, constraints_func=_constraints
-        )
+        return optuna.samplers.NSGAIISampler(seed=seed, population_size=population)
     message = f"tune: unknown sampler {name!r}; expected 'tpe' or 'nsga2'"
     raise ValueError(message)
 
@@ -188,6 +181,9 @@ def run_study(
         results = evaluate(candidates)
         for trial, candidate, rows in zip(asked, candidates, results, strict=True):
             figures = score(rows)
+            # feasible only at zero collisions (Optuna 5: Trial.set_constraint, which both
+            # samplers read; constraints_func is deprecated)
+            trial.set_constraint(CONSTRAINT_ATTR, figures.collision_rate)
             trial.set_user_attr(CONSTRAINT_ATTR, figures.collision_rate)
             trial.set_user_attr("success_rate", figures.success_rate)
             trial.set_user_attr("runs", figures.runs)
