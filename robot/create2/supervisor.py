@@ -11,10 +11,13 @@ robot.create2.supervisor`` and talks to it over two pipes; the supervisor runs t
 * stops the wheels and leaves the robot in Passive, then exits, as soon as its client's
   pipe closes (the client process died: the kernel closes its end at once, whatever killed
   it);
-* does the same when no message came for ``heartbeat_timeout`` seconds (the client is
-  frozen or stuck without releasing the interpreter); the client's own thread sends a
-  heartbeat every ``heartbeat_period``, and its drive commands feed the driver's command
-  watchdog as before (a loop that is alive but stuck stops the robot that way);
+* does the same when, while the robot is commanded to move, no message came for
+  ``heartbeat_timeout`` seconds (the client is frozen, SIGSTOP, or stuck without
+  releasing the interpreter); the client's own thread sends a heartbeat every
+  ``heartbeat_period``, and its drive commands feed the driver's command watchdog as
+  before (a loop that is alive but stuck has its wheels zeroed that way, sooner). A
+  robot standing still needs no heartbeat: a client busy starting up (compiling its
+  perception kernels) is not a hazard;
 * ignores Ctrl-C (SIGINT goes to the whole terminal's process group: the client then
   closes the robot in order) and answers SIGTERM or SIGHUP by stopping the robot, leaving
   it in Passive and exiting. It runs in a session of its own, so closing the terminal
@@ -75,16 +78,18 @@ class SupervisorConfig:
 
     Attributes:
         heartbeat_period: how often the client's thread says it is alive.
-        heartbeat_timeout: the supervisor stops the robot, leaves it in Passive and exits
-            after this long without any message (several periods: a loaded machine
-            delays a thread by tens of milliseconds).
+        heartbeat_timeout: while the robot is commanded to move, the supervisor stops
+            it, leaves it in Passive and exits after this long without any message (many
+            periods: a loaded machine, or a long compiled call that holds the
+            interpreter, delays the heartbeat thread; the driver's own command watchdog,
+            0.5 s by default, zeroes the wheels sooner when drive commands stop).
         state_period: how often the supervisor sends the driver's state (the robot's
             stream comes every 15 ms).
         start_timeout: the supervisor must have opened the port by then.
     """
 
     heartbeat_period: float = 0.05
-    heartbeat_timeout: float = 0.5
+    heartbeat_timeout: float = 1.0
     state_period: float = 0.015
     start_timeout: float = 20.0
 
@@ -161,6 +166,36 @@ class _Reader:
 # -- the supervisor process --------------------------------------------------------------
 
 
+class ClientGone(Exception):
+    """The client's end of the pipe is closed, or it has stopped reading."""
+
+
+class _Writer:
+    """Non-blocking writes to the client: a client that is gone (EPIPE) or no longer
+    reads (its pipe full for ``patience`` seconds, say a forked child holds the read end)
+    raises :class:`ClientGone` instead of blocking the supervisor."""
+
+    def __init__(self, fd: int, patience: float = 0.25) -> None:
+        self.fd = fd
+        self.patience = patience
+        os.set_blocking(fd, False)
+
+    def send(self, message: Any) -> None:
+        data = pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
+        view = memoryview(struct.pack(">I", len(data)) + data)
+        deadline = time.monotonic() + self.patience
+        while view:
+            try:
+                view = view[os.write(self.fd, view) :]
+            except BlockingIOError:
+                if time.monotonic() > deadline:
+                    message = "the client has stopped reading"
+                    raise ClientGone(message) from None
+                select.select([], [self.fd], [], 0.01)
+            except OSError as exc:  # EPIPE: the client's end is closed
+                raise ClientGone(str(exc)) from exc
+
+
 def _snapshot(driver: Create2Driver) -> DriverSnapshot:
     return DriverSnapshot(
         connected=driver.connected,
@@ -189,87 +224,114 @@ def _leave(driver: Create2Driver | None, why: str) -> None:
     )
 
 
-def serve(stdin_fd: int, stdout: IO[bytes]) -> int:
-    """The supervisor's loop (``python -m robot.create2.supervisor``); its exit status."""
-    terminate: list[str] = []
+class _Supervisor:
+    """The supervisor's state: the driver (once opened) and the client's pipes."""
+
+    def __init__(self, stdin_fd: int, stdout_fd: int) -> None:
+        self.reader = _Reader(stdin_fd)
+        self.send = _Writer(stdout_fd).send
+        self.driver: Create2Driver | None = None
+        self.config = SupervisorConfig()
+        self.terminate: list[str] = []
+
+    def run(self) -> int:
+        try:
+            return self._loop()
+        except ClientGone as exc:
+            _leave(self.driver, f"the client is gone ({exc})")
+            return 0
+
+    def _loop(self) -> int:
+        last_heard = time.monotonic()
+        next_state = 0.0
+        while True:
+            now = time.monotonic()
+            driver = self.driver
+            if self.terminate:
+                _leave(driver, f"{self.terminate[0]} received")
+                return 0
+            if self.reader.eof:
+                _leave(driver, "the client's pipe closed (the loop process ended)")
+                return 0
+            moving = driver is not None and driver.command != (0.0, 0.0)
+            if moving and now - last_heard > self.config.heartbeat_timeout:
+                _leave(driver, f"no heartbeat from the client for {now - last_heard:.2f} s")
+                return EXIT_HEARTBEAT_LOST
+            try:
+                messages = self.reader.read(min(self.config.state_period, 0.02))
+            except InterruptedError:
+                continue
+            if messages:
+                last_heard = time.monotonic()
+            for message in messages:
+                status = self._handle(message)
+                if status is not None:
+                    return status
+                last_heard = time.monotonic()  # a call may block (a mode change: 0.5 s)
+            if self.driver is not None and time.monotonic() >= next_state:
+                next_state = time.monotonic() + self.config.state_period
+                self.send(("state", _snapshot(self.driver)))
+
+    def _handle(self, message: Any) -> int | None:
+        """Act on one message; an exit status when the supervisor is done."""
+        kind = message[0]
+        if kind == "heartbeat":
+            return None
+        if kind == "open":
+            _, port, driver_config, self.config = message
+            try:
+                self.driver = Create2Driver(port, driver_config)
+                self.driver.open()
+            except BaseException as exc:  # reported to the client, which raises it
+                self.driver = None
+                self.send(("opened", exc))
+                return 2
+            self.send(("state", _snapshot(self.driver)))
+            self.send(("opened", None))
+            return None
+        if kind == "close":
+            _, leave = message
+            if self.driver is not None:
+                with contextlib.suppress(Exception):
+                    self.driver.close(leave)
+            with contextlib.suppress(ClientGone):
+                self.send(("closed", None))
+            return 0
+        if kind == "call" and self.driver is not None:
+            _, ident, name, args = message
+            result: Any = None
+            error: BaseException | None = None
+            if name not in _CALLS:
+                error = ParameterError(f"supervisor: {name!r} is not a driver call")
+            else:
+                try:
+                    result = getattr(self.driver, name)(*args)
+                except Exception as exc:
+                    error = exc
+            # the state first, so that a caller sees the effect of its call
+            self.send(("state", _snapshot(self.driver)))
+            self.send(("reply", ident, result, error))
+        return None
+
+
+def serve(stdin_fd: int, stdout_fd: int) -> int:
+    """The supervisor (``python -m robot.create2.supervisor``): requests on ``stdin_fd``,
+    state and replies on ``stdout_fd``; returns its exit status."""
+    supervisor = _Supervisor(stdin_fd, stdout_fd)
 
     def on_signal(signum: int, frame: Any) -> None:
-        terminate.append(signal.Signals(signum).name)
+        supervisor.terminate.append(signal.Signals(signum).name)
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     for s in (signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT):
         signal.signal(s, on_signal)
-    reader = _Reader(stdin_fd)
-    driver: Create2Driver | None = None
-    config = SupervisorConfig()
-    last_heard = time.monotonic()
-    next_state = 0.0
-    while True:
-        now = time.monotonic()
-        if terminate:
-            _leave(driver, f"{terminate[0]} received")
-            return 0
-        if reader.eof:
-            _leave(driver, "the client's pipe closed (the loop process ended)")
-            return 0
-        if driver is not None and now - last_heard > config.heartbeat_timeout:
-            _leave(driver, f"no heartbeat from the client for {now - last_heard:.2f} s")
-            return EXIT_HEARTBEAT_LOST
-        try:
-            messages = reader.read(min(config.state_period, 0.02))
-        except InterruptedError:
-            continue
-        if messages:
-            last_heard = time.monotonic()
-        for message in messages:
-            kind = message[0]
-            if kind == "heartbeat":
-                continue
-            if kind == "open":
-                _, port, driver_config, config = message
-                try:
-                    driver = Create2Driver(port, driver_config)
-                    driver.open()
-                except BaseException as exc:  # reported to the client, which raises it
-                    _send(stdout, ("opened", exc))
-                    return 2
-                _send(stdout, ("state", _snapshot(driver)))
-                _send(stdout, ("opened", None))
-                continue
-            if kind == "close":
-                _, leave = message
-                if driver is not None:
-                    with contextlib.suppress(Exception):
-                        driver.close(leave)
-                _send(stdout, ("closed", None))
-                return 0
-            if kind == "call" and driver is not None:
-                _, ident, name, args = message
-                result: Any = None
-                error: BaseException | None = None
-                if name not in _CALLS:
-                    error = ParameterError(f"supervisor: {name!r} is not a driver call")
-                else:
-                    try:
-                        result = getattr(driver, name)(*args)
-                    except Exception as exc:
-                        error = exc
-                # the state first, so that a caller sees the effect of its call
-                _send(stdout, ("state", _snapshot(driver)))
-                _send(stdout, ("reply", ident, result, error))
-                last_heard = time.monotonic()  # a call may block (a mode change: 0.5 s)
-        if driver is not None and time.monotonic() >= next_state:
-            next_state = time.monotonic() + config.state_period
-            _send(stdout, ("state", _snapshot(driver)))
+    return supervisor.run()
 
 
 def main() -> int:
-    stdout = os.fdopen(os.dup(1), "wb")
+    out = os.dup(1)
     os.dup2(2, 1)  # stray prints must not corrupt the message pipe
-    try:
-        return serve(0, stdout)
-    except BrokenPipeError:
-        return 0
+    return serve(0, out)
 
 
 # -- the client --------------------------------------------------------------------------

@@ -540,6 +540,14 @@ def run(args: argparse.Namespace) -> int:
                     f"wallguard live: {name} at t = {t - start:.2f} s", file=sys.stderr, flush=True
                 )
 
+            supervisor = getattr(getattr(session.robot, "driver", None), "pid", None)
+            if supervisor is not None:
+                print(
+                    f"wallguard live: the Create 2 driver runs in supervisor process {supervisor} "
+                    "(it stops the robot if this process dies)",
+                    file=sys.stderr,
+                    flush=True,
+                )
             injection.start(session.emulator)
             if recording is not None:
                 radius = inputs.scene.robot.radius if inputs.scene is not None else 0.17
