@@ -29,11 +29,17 @@ class SensorPresetError(DatasetError, ValueError):
     """A sensor preset name is unknown or a preset / noise file has a bad field."""
 
 
+class CameraError(DatasetError, ValueError):
+    """A live camera cannot be opened or started (none connected, wrong serial number,
+    a stream the device does not offer)."""
+
+
 class RenderError(DatasetError, ValueError):
     """A scene cannot be rendered as asked (no mount, bad trajectory, ...)."""
 
 
 __all__ = [
+    "CameraError",
     "DatasetError",
     "RecordingError",
     "RenderError",

@@ -1,9 +1,14 @@
-"""Intel RealSense recordings (``.bag``, and ``.db3`` from librealsense 2.58+) through
-pyrealsense2, played back as fast as they can be read (not in real time).
+"""Intel RealSense cameras and recordings (``.bag``, and ``.db3`` from librealsense 2.58+)
+through pyrealsense2.
 
-Frames come from the playback device's depth sensor through a callback that blocks
+:class:`RealSenseBag` reads a recording as fast as it can be read (not in real time):
+frames come from the playback device's depth sensor through a callback that blocks
 while the reader is behind, so no frame is dropped (a ``pipeline`` would drop frames
 whose timestamps lie close together, and a full frame queue drops silently).
+
+:class:`RealSenseCamera` is the live camera (or a recording played back at its recorded
+pace, as a camera would deliver it): a ``pipeline`` on a background thread keeps only
+the newest frame, so a slow reader drops frames rather than falling behind.
 
 :func:`record_depth` writes a RealSense ``.db3`` from depth images through a
 ``software_device`` and the librealsense recorder: the same files a camera would give,
@@ -12,17 +17,20 @@ for tests and for handing synthetic sequences to RealSense tools.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import queue
 import threading
-from collections.abc import Iterable, Iterator
+import time
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-from datasets.errors import RecordingError
+from datasets.errors import CameraError, RecordingError
 from datasets.reader import FrameSource
 from interfaces.frames import DepthFrame, Frame
 from interfaces.sensor import Intrinsics, Mount, SensorDescription
@@ -315,9 +323,205 @@ def record_depth(
     return count
 
 
+class RealSenseCamera:
+    """Depth frames from ``pyrealsense2``: a live camera, or a recording played back.
+
+    A background thread waits for frames and keeps only the newest (a slow reader drops
+    frames rather than falling behind; ``frames_dropped`` counts them). The sensor
+    description takes its intrinsics and depth scale from the device; the mount, range
+    limits and ground mode from ``template`` (default: ``datasets/sensors/realsense-d435.toml``).
+
+    Args:
+        config: a ``pyrealsense2.config`` factory (a recording: one that calls
+            ``enable_device_from_file``); default: the live camera (``serial`` if given)
+            streaming ``width`` x ``height`` z16 at ``fps``.
+        template: the sensor description whose mount and limits apply.
+        now: the clock that stamps arrival times, seconds (default ``time.perf_counter``).
+        real_time: for playback, release frames at their recorded pace.
+        wait_ms: how long the thread waits for a frame before asking again.
+
+    Raises:
+        CameraError: no camera, an unknown serial number, or a pipeline that will not start.
+    """
+
+    def __init__(
+        self,
+        *,
+        config: Callable[[], Any] | None = None,
+        serial: str | None = None,
+        width: int = 640,
+        height: int = 480,
+        fps: int = 30,
+        template: SensorDescription | None = None,
+        now: Callable[[], float] = time.perf_counter,
+        real_time: bool = True,
+        wait_ms: int = 1000,
+    ) -> None:
+        try:
+            rs = _rs()
+        except RecordingError as exc:
+            raise CameraError(str(exc).replace("recordings", "cameras")) from exc
+        self.rs = rs
+        self._now = now
+        if config is None:
+            serials = [
+                d.get_info(rs.camera_info.serial_number) for d in rs.context().query_devices()
+            ]
+            if not serials:
+                message = "no RealSense camera is connected (librealsense finds none: check the USB 3 cable)"
+                raise CameraError(message)
+            if serial and serial not in serials:
+                message = f"no RealSense camera with serial number {serial!r}; connected: {', '.join(serials)}"
+                raise CameraError(message)
+
+            def live_config() -> Any:
+                cfg = rs.config()
+                if serial:
+                    cfg.enable_device(serial)
+                cfg.enable_stream(rs.stream.depth, width, height, rs.format.z16, fps)
+                return cfg
+
+            config = live_config
+        self.pipeline = rs.pipeline()
+        try:
+            profile = self.pipeline.start(config())
+        except RuntimeError as exc:
+            message = f"cannot start the RealSense pipeline: {exc}"
+            raise CameraError(message) from exc
+        device = profile.get_device()
+        self.playback = None
+        with contextlib.suppress(RuntimeError):
+            pb = device.as_playback()
+            if pb:
+                pb.set_real_time(real_time)
+                self.playback = pb
+        stream = profile.get_stream(rs.stream.depth).as_video_stream_profile()
+        intr = stream.get_intrinsics()
+        depth_units = float(device.first_depth_sensor().get_depth_scale())
+        self.sensor = sensor_from_realsense(
+            width=intr.width,
+            height=intr.height,
+            fx=intr.fx,
+            fy=intr.fy,
+            cx=intr.ppx,
+            cy=intr.ppy,
+            depth_units=depth_units,
+            template=template,
+        )
+        self.exhausted = False
+        self._queue: queue.Queue[tuple[Frame, float]] = queue.Queue(maxsize=1)
+        self._running = True
+        self._wait_ms = wait_ms
+        self._t0: float | None = None
+        self.frames_dropped = 0
+        self._thread = threading.Thread(target=self._run, name="wallguard-realsense", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        index = 0
+        while self._running:
+            try:
+                ok, frames = self.pipeline.try_wait_for_frames(self._wait_ms)
+            except RuntimeError:
+                ok = False
+            if not ok:
+                if self.playback is not None:
+                    self.exhausted = True
+                    return
+                continue
+            depth = frames.get_depth_frame()
+            if not depth:
+                continue
+            arrival = self._now()
+            stamp_ms = float(depth.get_timestamp())
+            if self._t0 is None:
+                self._t0 = stamp_ms
+            image = np.asanyarray(depth.get_data()).copy()
+            frame = DepthFrame(
+                timestamp=(stamp_ms - self._t0) / 1000.0,
+                depth=image,
+                sensor=self.sensor,
+                index=index,
+                meta={
+                    "frame_number": int(depth.get_frame_number()),
+                    "device_timestamp_ms": stamp_ms,
+                },
+            )
+            index += 1
+            try:
+                self._queue.put_nowait((frame, arrival))
+            except queue.Full:
+                with contextlib.suppress(queue.Empty):
+                    self._queue.get_nowait()
+                    self.frames_dropped += 1
+                self._queue.put_nowait((frame, arrival))
+
+    def next_frame(self, timeout: float) -> tuple[Frame, float] | None:
+        """The newest frame and its arrival time (``now``'s seconds), or None after
+        ``timeout`` seconds without one."""
+        try:
+            return self._queue.get(timeout=max(0.0, timeout))
+        except queue.Empty:
+            return None
+
+    def close(self) -> None:
+        """Stop the thread and the pipeline (idempotent)."""
+        self._running = False
+        self._thread.join(timeout=2.0)
+        with contextlib.suppress(RuntimeError):
+            self.pipeline.stop()
+
+
+def sensor_from_realsense(
+    *,
+    width: int,
+    height: int,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    depth_units: float,
+    template: SensorDescription | None = None,
+) -> SensorDescription:
+    """A sensor description from a RealSense stream's intrinsics and depth units (m per raw
+    unit), with the mount, range limits and ground mode of ``template``."""
+    if template is None:
+        template = default_realsense_template()
+    scale = 1.0 / depth_units
+    if abs(scale - round(scale)) < 1e-6 * scale:
+        scale = float(round(scale))  # 0.001 m stored as float32 reads 999.99995
+    return replace(
+        template,
+        kind="depth",
+        intrinsics=Intrinsics(
+            width=int(width),
+            height=int(height),
+            fx=float(fx),
+            fy=float(fy),
+            cx=float(cx),
+            cy=float(cy),
+        ),
+        depth_scale=scale,
+    )
+
+
+def default_realsense_template() -> SensorDescription:
+    """The shipped D435 description (``datasets/sensors/realsense-d435.toml``)."""
+    from datasets.sensor_models import load_preset
+
+    return load_preset("realsense-d435").sensor
+
+
 def is_realsense_recording(topics: Iterable[str]) -> bool:
     """Whether a bag's topics are those of a RealSense recording."""
     return any(t.startswith("/device_0/") for t in topics)
 
 
-__all__ = ["RealSenseBag", "is_realsense_recording", "record_depth"]
+__all__ = [
+    "RealSenseBag",
+    "RealSenseCamera",
+    "default_realsense_template",
+    "is_realsense_recording",
+    "record_depth",
+    "sensor_from_realsense",
+]

@@ -72,3 +72,49 @@ def test_a_file_that_is_not_a_recording_is_an_error(tmp_path):
         RealSenseBag(bad)
     with pytest.raises(FileNotFoundError):
         RealSenseBag(tmp_path / "missing.bag")
+
+
+def _from_file(path):
+    import pyrealsense2 as rs
+
+    def config():
+        cfg = rs.config()
+        cfg.enable_device_from_file(str(path), repeat_playback=False)
+        return cfg
+
+    return config
+
+
+def test_the_camera_reader_delivers_the_newest_frame_stamped_by_the_given_clock(real_data):
+    from datasets.realsense import RealSenseCamera
+
+    ticks = iter(range(1000, 2000))
+    camera = RealSenseCamera(
+        config=_from_file(real_data / "d435_one_frame.bag"),
+        now=lambda: float(next(ticks)),
+        real_time=False,
+    )
+    try:
+        got = camera.next_frame(5.0)
+    finally:
+        camera.close()
+    assert got is not None
+    frame, arrival = got
+    assert arrival >= 1000.0  # stamped by `now`, not by the wall clock
+    assert frame.depth.shape == (480, 640) and frame.depth.dtype == np.uint16
+    assert frame.sensor.intrinsics.fx == pytest.approx(390.431, abs=1e-3)
+    assert frame.sensor.depth_scale == 1000.0
+    assert frame.sensor.mount is not None  # the shipped D435 template's mount
+
+
+def test_no_camera_is_a_camera_error_of_the_datasets_package():
+    import pyrealsense2 as rs
+
+    from datasets.errors import CameraError, DatasetError
+    from datasets.realsense import RealSenseCamera
+
+    if len(rs.context().query_devices()) > 0:
+        pytest.fail("this test needs a machine without a RealSense camera attached")
+    with pytest.raises(CameraError, match="no RealSense camera is connected") as info:
+        RealSenseCamera()
+    assert isinstance(info.value, DatasetError)

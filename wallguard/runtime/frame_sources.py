@@ -8,21 +8,20 @@ Live sources (:class:`wallguard.runtime.loop.LiveSource`: ``next_frame(timeout)`
 * :class:`ReplaySource`: a recording read by ``datasets`` and released at its own pace
   (``bag:FILE``, ``seq:DIR``);
 * :class:`RealSenseSource`: an Intel RealSense camera, or a RealSense ``.bag`` played back
-  in real time, through ``pyrealsense2`` (``realsense[:SERIAL|:FILE.bag]``).
+  in real time (``realsense[:SERIAL|:FILE.bag]``): a thin adapter of
+  :class:`datasets.realsense.RealSenseCamera`, which reads the camera.
 
 Renderers (``frame(pose, t, index) -> Frame``) used by the synthetic source:
 
-* :class:`SceneCamera`: ``datasets.render``'s ray caster and noise model at a robot pose;
+* :class:`SceneCamera`: a depth camera at a robot pose, through ``datasets.synthetic.sense_depth``
+  (the same ray casting, noise model and quantisation as ``wallguard render``);
 * :class:`TickFrames`: no image at all, only a timestamped empty frame (for the oracle
   perceiver, which reads the scene itself).
 """
 
 from __future__ import annotations
 
-import contextlib
 import math
-import queue
-import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
@@ -30,6 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from datasets.errors import CameraError
+from datasets.realsense import RealSenseCamera, default_realsense_template, sensor_from_realsense
 from interfaces.errors import WallGuardError
 from interfaces.frames import CloudFrame, DepthFrame, Frame
 from interfaces.scene import Scene
@@ -298,190 +299,19 @@ class ReplaySource:
             self._on_close = None
 
 
-class RealSenseSource:
-    """Depth frames from ``pyrealsense2``: a live camera or a ``.bag`` played back.
+class RealSenseSource(RealSenseCamera):
+    """:class:`datasets.realsense.RealSenseCamera` as a live source of the loop: arrival
+    times on the run's ``clock`` (real time only) and a :class:`SourceError` when the
+    camera cannot be opened. The keywords are the camera's (``config``, ``serial``,
+    ``width``, ``height``, ``fps``, ``template``, ``real_time``, ``wait_ms``)."""
 
-    A background thread waits for frames and keeps only the newest (a slow loop drops
-    frames rather than falling behind). The sensor description takes its intrinsics and
-    depth scale from the device; the mount, range limits and ground mode from
-    ``template`` (default: ``datasets/sensors/realsense-d435.toml``).
-
-    Args:
-        config: a ``pyrealsense2.config`` factory (tests: one that calls
-            ``enable_device_from_file``); default: the live camera (``serial`` if given)
-            streaming ``width`` x ``height`` z16 at ``fps``.
-        template: the sensor description whose mount and limits apply.
-        clock: the run's clock (arrival times); real time only.
-        real_time: for playback, release frames at their recorded pace.
-    """
-
-    def __init__(
-        self,
-        *,
-        config: Callable[[], Any] | None = None,
-        serial: str | None = None,
-        width: int = 640,
-        height: int = 480,
-        fps: int = 30,
-        template: SensorDescription | None = None,
-        clock: Clock | None = None,
-        real_time: bool = True,
-        wait_ms: int = 1000,
-    ) -> None:
-        import pyrealsense2 as rs
-
-        self.rs = rs
+    def __init__(self, *, clock: Clock | None = None, **camera: Any) -> None:
         self.clock = clock
-        if config is None:
-            serials = [
-                d.get_info(rs.camera_info.serial_number) for d in rs.context().query_devices()
-            ]
-            if not serials:
-                message = "no RealSense camera is connected (librealsense finds none: check the USB 3 cable)"
-                raise SourceError(message)
-            if serial and serial not in serials:
-                message = f"no RealSense camera with serial number {serial!r}; connected: {', '.join(serials)}"
-                raise SourceError(message)
-
-            def live_config() -> Any:
-                cfg = rs.config()
-                if serial:
-                    cfg.enable_device(serial)
-                cfg.enable_stream(rs.stream.depth, width, height, rs.format.z16, fps)
-                return cfg
-
-            config = live_config
-        self.pipeline = rs.pipeline()
+        now = clock.now if clock is not None else time.perf_counter
         try:
-            profile = self.pipeline.start(config())
-        except RuntimeError as exc:
-            message = f"cannot start the RealSense pipeline: {exc}"
-            raise SourceError(message) from exc
-        device = profile.get_device()
-        self.playback = None
-        with contextlib.suppress(RuntimeError):
-            pb = device.as_playback()
-            if pb:
-                pb.set_real_time(real_time)
-                self.playback = pb
-        stream = profile.get_stream(rs.stream.depth).as_video_stream_profile()
-        intr = stream.get_intrinsics()
-        depth_units = float(device.first_depth_sensor().get_depth_scale())
-        self.sensor = sensor_from_realsense(
-            width=intr.width,
-            height=intr.height,
-            fx=intr.fx,
-            fy=intr.fy,
-            cx=intr.ppx,
-            cy=intr.ppy,
-            depth_units=depth_units,
-            template=template,
-        )
-        self.exhausted = False
-        self._queue: queue.Queue[tuple[Frame, float]] = queue.Queue(maxsize=1)
-        self._running = True
-        self._wait_ms = wait_ms
-        self._t0: float | None = None
-        self.frames_dropped = 0
-        self._thread = threading.Thread(target=self._run, name="wallguard-realsense", daemon=True)
-        self._thread.start()
-
-    def _now(self) -> float:
-        return self.clock.now() if self.clock is not None else time.perf_counter()
-
-    def _run(self) -> None:
-        index = 0
-        while self._running:
-            try:
-                ok, frames = self.pipeline.try_wait_for_frames(self._wait_ms)
-            except RuntimeError:
-                ok = False
-            if not ok:
-                if self.playback is not None:
-                    self.exhausted = True
-                    return
-                continue
-            depth = frames.get_depth_frame()
-            if not depth:
-                continue
-            arrival = self._now()
-            stamp_ms = float(depth.get_timestamp())
-            if self._t0 is None:
-                self._t0 = stamp_ms
-            image = np.asanyarray(depth.get_data()).copy()
-            frame = DepthFrame(
-                timestamp=(stamp_ms - self._t0) / 1000.0,
-                depth=image,
-                sensor=self.sensor,
-                index=index,
-                meta={
-                    "frame_number": int(depth.get_frame_number()),
-                    "device_timestamp_ms": stamp_ms,
-                },
-            )
-            index += 1
-            try:
-                self._queue.put_nowait((frame, arrival))
-            except queue.Full:
-                with contextlib.suppress(queue.Empty):
-                    self._queue.get_nowait()
-                    self.frames_dropped += 1
-                self._queue.put_nowait((frame, arrival))
-
-    def next_frame(self, timeout: float) -> tuple[Frame, float] | None:
-        try:
-            return self._queue.get(timeout=max(0.0, timeout))
-        except queue.Empty:
-            return None
-
-    def close(self) -> None:
-        self._running = False
-        self._thread.join(timeout=2.0)
-        with contextlib.suppress(RuntimeError):
-            self.pipeline.stop()
-
-
-def sensor_from_realsense(
-    *,
-    width: int,
-    height: int,
-    fx: float,
-    fy: float,
-    cx: float,
-    cy: float,
-    depth_units: float,
-    template: SensorDescription | None = None,
-) -> SensorDescription:
-    """A sensor description from a RealSense stream's intrinsics and depth units (m per raw
-    unit), with the mount, range limits and ground mode of ``template``."""
-    if template is None:
-        template = default_realsense_template()
-    from dataclasses import replace
-
-    scale = 1.0 / depth_units
-    if abs(scale - round(scale)) < 1e-6 * scale:
-        scale = float(round(scale))  # 0.001 m stored as float32 reads 999.99995
-
-    return replace(
-        template,
-        kind="depth",
-        intrinsics=Intrinsics(
-            width=int(width),
-            height=int(height),
-            fx=float(fx),
-            fy=float(fy),
-            cx=float(cx),
-            cy=float(cy),
-        ),
-        depth_scale=scale,
-    )
-
-
-def default_realsense_template() -> SensorDescription:
-    """The shipped D435 description (``datasets/sensors/realsense-d435.toml``)."""
-    from datasets.sensor_models import load_preset
-
-    return load_preset("realsense-d435").sensor
+            super().__init__(now=now, **camera)
+        except CameraError as exc:
+            raise SourceError(str(exc)) from exc
 
 
 __all__ = [
