@@ -288,6 +288,9 @@ class ImpedanceController:
         ).reshape(-1, 2)
         r = params.robot
         self._robot = np.array([r.mass, r.damping, r.stiffness], dtype=np.float64).reshape(3, 2)
+        self._cumulative = params.layering == "cumulative"
+        self._approach_only = params.damping_mode == "approach"
+        self._max_rate = float(params.max_penetration_rate)
 
     def reset(self, velocity: npt.ArrayLike = (0.0, 0.0)) -> None:
         """Forget the past: the robot moves at ``velocity`` (2,) m/s."""
@@ -313,8 +316,8 @@ class ImpedanceController:
         if not (dt > 0 and math.isfinite(dt)):
             message = f"dt must be a finite number > 0 (seconds), got {dt!r}"
             raise ValueError(message)
-        x_e = np.asarray(robot_position, dtype=np.float64).reshape(2).copy()
-        x_o = np.asarray(obstacle_positions, dtype=np.float64).reshape(-1, 2).copy()
+        x_e = np.asarray(robot_position, dtype=np.float64).reshape(2)
+        x_o = np.ascontiguousarray(obstacle_positions, dtype=np.float64).reshape(-1, 2)
         v_o = (
             np.zeros_like(x_o)
             if obstacle_velocities is None
@@ -372,14 +375,14 @@ class ImpedanceController:
             self._layer_mass,
             self._layer_damping,
             self._layer_stiffness,
-            self.params.layering == "cumulative",
-            self.params.damping_mode == "approach",
-            float(self.params.max_penetration_rate),
+            self._cumulative,
+            self._approach_only,
+            self._max_rate,
             self._robot,
             float(self.speed_limit),
             state,
             x_e,
-            np.ascontiguousarray(x_o),
+            x_o,
             v_o,
             np.asarray(nominal_velocity, dtype=np.float64).reshape(2),
             np.asarray(external_force, dtype=np.float64).reshape(2),

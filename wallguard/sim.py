@@ -1,10 +1,18 @@
-"""Closed-loop simulation of a scene: the impedance model drives a simulated robot.
+"""Closed-loop simulation of a scene: the one loop (:class:`wallguard.runtime.loop.Loop`)
+on a virtual clock.
 
-The robot is either the paper's point mass (it moves exactly at the corrected velocity
-X'_v) or a kinematic differential drive whose wheel speeds come from the paper's tracker
-(eqs. 11-13) following a target point ahead along X'_v. Obstacles are exact (the scene's
-geometry: each obstacle's point nearest the robot centre is its X_o) unless a perception
-source is plugged in by the caller.
+The robot back-end is either the paper's point mass (:class:`~wallguard.runtime.
+robot_backends.PointMassRobot`: it moves exactly at the corrected velocity X'_v, sub-step
+by sub-step) or a kinematic differential drive (:class:`~wallguard.runtime.
+robot_backends.SimRobot`) whose wheel speeds come from the paper's tracker (eqs. 11-13).
+Obstacles are exact (:class:`~wallguard.runtime.perceivers.OraclePerceiver`: each
+obstacle's point nearest the robot centre) unless the caller plugs in an obstacle source
+(the rendered depth camera, perceived). An optional velocity guard (the safety layer)
+acts between the model and the robot exactly as it does live and offline.
+
+Per control period (the scene's ``dt`` by default) the loop perceives once and steps the
+model in sub-steps of ``integration_step`` (1 ms: far below the ~0.8 s period of the
+paper's stiff inner wall) in compiled code (:mod:`avoidance.kernels`).
 """
 
 from __future__ import annotations
@@ -13,24 +21,31 @@ import csv
 import io
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 import numpy.typing as npt
 
-from avoidance import ImpedanceController, ImpedanceParams
-from datasets.geometry import Clearance, nearest_point_xy
+from avoidance import ImpedanceParams
 from interfaces.scene import Scene
 from wallguard.files import write_atomic, write_json_atomic
+
+if TYPE_CHECKING:
+    from avoidance.safety.contract import VelocityGuard
+    from wallguard.runtime.loop import Tick
 
 RobotKind = Literal["pointmass", "diffdrive"]
 FloatArray = npt.NDArray[np.float64]
 
-#: Internal integration step, seconds: far below the ~0.8 s period of the paper's
-#: stiff inner wall (K = 1000 N/m, M = 16.8 kg).
+#: The model's sub-step in simulation, seconds: far below the ~0.8 s period of the
+#: paper's stiff inner wall (K = 1000 N/m, M = 16.8 kg).
 INTEGRATION_STEP = 0.001
+#: The control period of oracle runs, seconds (the loop perceives, guards and tracks
+#: this often; the model's sub-steps and the point mass's path stay at
+#: :data:`INTEGRATION_STEP`, trajectory rows at the scene's ``dt``).
+ORACLE_CONTROL_PERIOD = 0.02
 #: Speed below which the robot counts as at rest, m/s.
 REST_SPEED = 0.01
 
@@ -39,20 +54,26 @@ TRAJECTORY_COLUMNS = ("t", "x", "y", "theta", "vx", "vy", "speed", "fx", "fy", "
 #: Obstacle source: (time s, robot pose (x, y, theta)) -> (positions (P,2), velocities (P,2)), world frame.
 ObstacleSource = Callable[[float, tuple[float, float, float]], tuple[FloatArray, FloatArray]]
 
+#: The Create 2's wheel speed limit, m/s (Open Interface: +-500 mm/s).
+CREATE2_MAX_WHEEL_SPEED = 0.5
+
 
 @dataclass(frozen=True, slots=True)
 class SimulationResult:
     """A finished run.
 
     Attributes:
-        trajectory: (T, 10) float64, columns :data:`TRAJECTORY_COLUMNS` (SI units).
-        summary: the metrics written to ``summary.json``.
+        trajectory: (T, 10) float64, columns :data:`TRAJECTORY_COLUMNS` (SI units), one
+            row per control period.
+        summary: the metrics written to ``summary.json`` (docs/simulation.md).
         params: the resolved parameters.
+        ticks: the loop's ticks (what the robot was commanded, per control period).
     """
 
     trajectory: FloatArray
     summary: dict[str, Any]
     params: ImpedanceParams
+    ticks: list[Tick] = field(default_factory=list)
 
 
 def nominal_velocity(scene: Scene, position: FloatArray) -> FloatArray:
@@ -69,75 +90,73 @@ def nominal_velocity(scene: Scene, position: FloatArray) -> FloatArray:
     return to_goal / distance * robot.speed
 
 
-def exact_obstacles(scene: Scene) -> ObstacleSource:
-    """The scene's own obstacles: nearest footprint point to the robot centre, and velocity."""
-    velocities = np.array([o.velocity for o in scene.obstacles], dtype=np.float64).reshape(-1, 2)
-
-    def source(t: float, pose: tuple[float, float, float]) -> tuple[FloatArray, FloatArray]:
-        centre = np.array(pose[:2])
-        positions = np.array(
-            [nearest_point_xy(o, centre, t) for o in scene.obstacles], dtype=np.float64
-        ).reshape(-1, 2)
-        return positions, velocities
-
-    return source
-
-
-class _PointMass:
-    """The paper's robot: a mass point moving at the commanded velocity.
-
-    A mass point has no heading of its own; ``theta`` (where a mounted camera looks) is the
-    direction of the nominal velocity, the operator's intent. Following the corrected velocity
-    instead would swing the camera round whenever the walls push the robot back or aside,
-    and a camera that looks away loses the obstacle that pushed.
-    """
-
-    def __init__(self, scene: Scene) -> None:
-        self.position = np.array([scene.robot.x, scene.robot.y], dtype=np.float64)
-        self.theta = scene.robot.theta
-        self.velocity = np.zeros(2)
-
-    def step(self, command: FloatArray, dt: float, nominal: FloatArray) -> None:
-        self.velocity = command.copy()
-        self.position = self.position + dt * command
-        if float(np.hypot(*nominal)) > 1e-6:
-            self.theta = math.atan2(nominal[1], nominal[0])
-
-
-#: The Create 2's wheel speed limit, m/s (Open Interface: +-500 mm/s).
-CREATE2_MAX_WHEEL_SPEED = 0.5
-
-
 def diffdrive_speed_limit(scene: Scene) -> float:
     """The differential drive's speed limit: the scene's, capped at the Create 2's wheels."""
     return min(CREATE2_MAX_WHEEL_SPEED, scene.robot.max_speed)
 
 
-class _DiffDrive:
-    """A kinematic differential drive following X'_v through the paper's tracker."""
+def speed_limit(scene: Scene, robot: RobotKind) -> float:
+    """The run's speed limit, m/s: the scene's ``max_speed`` (the point mass), capped at
+    the Create 2's wheels for the differential drive."""
+    return scene.robot.max_speed if robot == "pointmass" else diffdrive_speed_limit(scene)
 
-    def __init__(self, scene: Scene) -> None:
-        from robot import DiffDriveRobot, Tracker, TrackerParams
 
-        r = scene.robot
-        params = TrackerParams(
-            wheel_base=r.wheel_base, max_wheel_speed=diffdrive_speed_limit(scene)
+class SourcePerceiver:
+    """An :data:`ObstacleSource` (world-frame nearest points, e.g. the rendered depth
+    camera perceived: ``wallguard.runtime.perceivers.depth_obstacle_source``) as the
+    loop's perceiver, read at the robot's true pose."""
+
+    def __init__(
+        self, source: ObstacleSource, true_pose: Callable[[], tuple[float, float, float]]
+    ) -> None:
+        self.source = source
+        self.true_pose = true_pose
+
+    def perceive(self, frame: Any, pose: tuple[float, float, float]) -> Any:
+        from interfaces.obstacle import Obstacle
+        from wallguard.runtime.loop import Perceived, rotate_to_world, world_to_base
+        from wallguard.runtime.perceivers import OracleObstacles
+
+        seen_from = self.true_pose()
+        positions, velocities = self.source(frame.timestamp, seen_from)
+        nearest_world = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+        velocities = np.asarray(velocities, dtype=np.float64).reshape(-1, 2)
+        nearest_base = world_to_base(seen_from, nearest_world)
+        velocities_base = rotate_to_world(-seen_from[2], velocities)
+
+        def build() -> tuple[Obstacle, ...]:
+            return tuple(
+                Obstacle(
+                    id=k,
+                    nearest=(float(b[0]), float(b[1])),
+                    centroid=(float(b[0]), float(b[1]), 0.0),
+                    velocity=(float(v[0]), float(v[1])),
+                )
+                for k, (b, v) in enumerate(zip(nearest_base, velocities_base))
+            )
+
+        return Perceived(
+            obstacles=OracleObstacles(build, len(nearest_base)),
+            velocities_world=velocities,
+            nearest_base=nearest_base,
         )
-        self.tracker = Tracker(params)
-        self.robot = DiffDriveRobot(params.drive_params(), pose=(r.x, r.y, r.theta))
-        self.position = np.array([r.x, r.y], dtype=np.float64)
-        self.theta = r.theta
-        self.velocity = np.zeros(2)
 
-    def step(self, command: FloatArray, dt: float, nominal: FloatArray) -> None:
-        pose = (float(self.position[0]), float(self.position[1]), self.theta)
-        left, right = self.tracker.wheel_speeds(pose, (float(command[0]), float(command[1])), dt)
-        before = self.position.copy()
-        self.robot.step(left, right, dt)
-        state = self.robot.state
-        self.position = np.array([state.x, state.y], dtype=np.float64)
-        self.theta = state.theta
-        self.velocity = (self.position - before) / dt
+
+class _Endless:
+    """An operator that never says it is done (``stop_at_goal=False``)."""
+
+    def __init__(self, operator: Any) -> None:
+        self.operator = operator
+
+    def nominal(self, t: float, pose: tuple[float, float, float]) -> FloatArray:
+        return self.operator.nominal(t, pose)  # type: ignore[no-any-return]
+
+    @property
+    def finished(self) -> bool:
+        return False
+
+    def close(self) -> None:
+        self.operator.close()
 
 
 def simulate(
@@ -149,110 +168,284 @@ def simulate(
     integration_step: float = INTEGRATION_STEP,
     control_period: float | None = None,
     stop_at_goal: bool = True,
+    guard: VelocityGuard | None = None,
+    duration: float | None = None,
 ) -> SimulationResult:
-    """Run the scene in closed loop and return its trajectory and metrics.
+    """Run the scene in closed loop through the one loop and return its trajectory and
+    metrics.
 
     Args:
         robot: "pointmass" (the paper's model) or "diffdrive" (tracker, eqs. 11-13).
         obstacles: where X_o comes from; default the scene's exact geometry.
-        integration_step: the model's and the point mass's step, seconds.
-        control_period: how often obstacles are re-read (default: every integration step;
-            a perception source sets its frame period). Between reads the last obstacle
-            positions move at their velocities.
+        integration_step: the model's longest sub-step, seconds.
+        control_period: seconds between frames (perception, the guard, the tracker, a
+            trajectory row); default the scene's ``dt``. Between frames the last
+            obstacle positions move at their velocities.
         stop_at_goal: end the run when the goal is reached (goal mode).
+        guard: the velocity guard between the model and the robot (None: none).
+        duration: simulated seconds (default the scene's).
     """
-    source = obstacles or exact_obstacles(scene)
-    body: _PointMass | _DiffDrive = _PointMass(scene) if robot == "pointmass" else _DiffDrive(scene)
-    clearance = Clearance(scene)
-    v0 = nominal_velocity(scene, body.position)
-    if robot == "pointmass":
-        speed_limit = scene.robot.max_speed
-        body.velocity = v0.copy()
-    else:
-        # the differential drive starts at rest and accelerates within its wheel limits
-        speed_limit = diffdrive_speed_limit(scene)
-        v0 = np.zeros(2)
-    controller = ImpedanceController(params, initial_velocity=v0, speed_limit=speed_limit)
-    out_dt = scene.dt
-    h = min(integration_step, out_dt)
-    steps_per_output = max(1, round(out_dt / h))
-    h = out_dt / steps_per_output
-    n_outputs = math.floor(scene.duration / out_dt + 1e-9)
-    period = control_period or h
-    rows: list[list[float]] = []
+    from interfaces.validation import check_number
+    from wallguard.runtime.frame_sources import TickFrames
+    from wallguard.runtime.loop import Loop, LoopParams, run_virtual
+    from wallguard.runtime.operators import scene_operator
+    from wallguard.runtime.perceivers import OraclePerceiver
+    from wallguard.runtime.robot_backends import PointMassRobot, SimRobot
 
-    t = 0.0
-    positions, velocities = source(t, (*body.position, body.theta))
-    last_read = 0.0
-    force = np.zeros(2)
-    reached = False
-    time_to_goal: float | None = None
-
-    def record() -> None:
-        c = clearance.minimum(float(body.position[0]), float(body.position[1]), t)
-        speed = float(np.hypot(*body.velocity))
-        rows.append(
-            [
-                t,
-                body.position[0],
-                body.position[1],
-                body.theta,
-                body.velocity[0],
-                body.velocity[1],
-                speed,
-                force[0],
-                force[1],
-                c if math.isfinite(c) else float("nan"),
-            ]
-        )
-
-    record()
-    step_index = 0
-    for _ in range(n_outputs):
-        for _ in range(steps_per_output):
-            if t - last_read >= period - 1e-12:
-                positions, velocities = source(t, (*body.position, body.theta))
-                last_read = t
-            v_nom = nominal_velocity(scene, body.position)
-            if period <= h:
-                obstacle_now = positions
-            else:
-                obstacle_now = positions + (t - last_read) * velocities
-            result = controller.step(
-                body.position, obstacle_now, v_nom, h, obstacle_velocities=velocities
-            )
-            force = result.force
-            body.step(result.velocity, h, v_nom)
-            step_index += 1
-            t = step_index * h
-        record()
-        if scene.robot.mode == "goal" and scene.robot.goal is not None:
-            gap = float(np.hypot(*(np.asarray(scene.robot.goal) - body.position)))
-            if gap <= scene.robot.goal_tolerance and not reached:
-                reached = True
-                time_to_goal = t
-                if stop_at_goal:
-                    break
-    trajectory = np.asarray(rows, dtype=np.float64)
-    summary = summarise(trajectory, scene, reached, time_to_goal)
-    return SimulationResult(
-        trajectory=trajectory,
-        summary=summary,
-        params=params,
+    if control_period is None:
+        control_period = max(scene.dt, ORACLE_CONTROL_PERIOD) if obstacles is None else scene.dt
+    period = check_number("simulate: control_period (seconds)", control_period, low=1e-4, high=1.0)
+    step = check_number(
+        "simulate: integration_step (seconds)", integration_step, low=1e-5, high=1.0
     )
+    if robot not in ("pointmass", "diffdrive"):
+        message = f"simulate: robot must be 'pointmass' or 'diffdrive', got {robot!r}"
+        raise ValueError(message)
+    run_for = scene.duration if duration is None else duration
+    limit = speed_limit(scene, robot)
+    r = scene.robot
+    start = (r.x, r.y, r.theta)
+    operator: Any = scene_operator(scene)
+    if not stop_at_goal:
+        operator = _Endless(operator)
+    requested = nominal_velocity(scene, np.array(start[:2]))
+    backend: Any
+    if robot == "pointmass":
+        # the paper's robot starts at the nominal velocity (within the limit)
+        v0 = requested * min(1.0, limit / max(float(np.hypot(*requested)), 1e-12))
+        backend = PointMassRobot(start, (float(v0[0]), float(v0[1])), log=True)
+    else:
+        from robot.diffdrive import DiffDriveParams
+
+        # the differential drive starts at rest and accelerates within its wheel limits
+        v0 = np.zeros(2)
+        backend = SimRobot(start, DiffDriveParams(wheel_base=r.wheel_base, max_wheel_speed=limit))
+    tracker = None
+    if robot == "diffdrive":
+        from robot.tracker import TrackerParams
+
+        tracker = TrackerParams(wheel_base=r.wheel_base, max_wheel_speed=limit)
+    perceiver: Any = (
+        OraclePerceiver(scene, backend.true_pose)
+        if obstacles is None
+        else SourcePerceiver(obstacles, backend.true_pose)
+    )
+    settings = LoopParams(
+        speed_limit=limit,
+        frame_period=period,
+        max_step=max(0.2, 2.0 * period),
+        stall_timeout=max(0.15, 3.0 * period),
+    )
+    loop = Loop(
+        perceiver,
+        params,
+        operator,
+        backend,
+        tracker=tracker,
+        settings=settings,
+        substep=min(step, period),
+        guard=guard,
+        virtual_time=True,
+    )
+    loop.controller.reset(v0)
+    if guard is not None:
+        guard.reset(v0)
+
+    frames = TickFrames()
+
+    def frame(t: float, index: int) -> Any:
+        return frames.frame(backend.true_pose(), t, index)
+
+    ticks: list[Tick] = []
+    velocities: list[tuple[float, float]] = []
+
+    def on_tick(tick: Tick) -> None:
+        ticks.append(tick)
+        vx, vy, _ = backend.velocity()  # the velocity it arrived with
+        velocities.append((vx, vy))
+
+    report = run_virtual(loop, frame, period, run_for, on_tick=on_tick)
+    if robot == "pointmass":
+        # rows at the scene's dt from the point mass's own path (sub-step exact)
+        trajectory = trajectory_from_path(scene, backend.path(), start, v0, ticks)
+    else:
+        trajectory = trajectory_from_ticks(scene, ticks, np.asarray(velocities).reshape(-1, 2))
+    reached, time_to_goal = goal_reached(scene, trajectory)
+    if time_to_goal is not None and stop_at_goal:
+        trajectory = trajectory[trajectory[:, 0] <= time_to_goal + 1e-9]
+    summary = summarise(trajectory, scene, reached, time_to_goal)
+    summary.update(
+        run_details(
+            scene,
+            ticks,
+            robot=robot,
+            perception="oracle" if obstacles is None else "source",
+            control_period=period,
+            substep=loop.controller.substep,
+            limit=limit,
+            requested=requested,
+            end=report.reason,
+            guard=guard,
+        )
+    )
+    return SimulationResult(
+        trajectory=trajectory, summary=strict_json(summary), params=params, ticks=ticks
+    )
+
+
+def trajectory_from_ticks(scene: Scene, ticks: list[Tick], velocities: FloatArray) -> FloatArray:
+    """(T, 10) rows of :data:`TRAJECTORY_COLUMNS` from a run's ticks: the true pose at
+    each tick, the robot's velocity then ((T, 2) m/s, ``velocities``), the tick's F_o,
+    and the footprint's clearance (NaN without obstacles)."""
+    from wallguard.runtime.perceivers import SceneGeometry
+
+    n = len(ticks)
+    rows = np.zeros((n, len(TRAJECTORY_COLUMNS)))
+    if n == 0:
+        return rows
+    poses = np.array([t.true_pose if t.true_pose is not None else t.pose for t in ticks])
+    rows[:, 0] = [round(t.t, 9) for t in ticks]
+    rows[:, 1:4] = poses
+    rows[:, 4:6] = velocities
+    rows[:, 6] = np.hypot(velocities[:, 0], velocities[:, 1])
+    rows[:, 7:9] = np.array([t.force for t in ticks]).reshape(n, 2)
+    geometry = SceneGeometry(scene)
+    if geometry.count:
+        rows[:, 9] = geometry.clearances(poses[:, :2], rows[:, 0]).min(axis=1)
+    else:
+        rows[:, 9] = np.nan
+    return rows
+
+
+def trajectory_from_path(
+    scene: Scene,
+    path: FloatArray,
+    start: tuple[float, float, float],
+    v0: FloatArray,
+    ticks: list[Tick],
+) -> FloatArray:
+    """(T, 10) rows of :data:`TRAJECTORY_COLUMNS` every ``scene.dt`` seconds from a
+    point mass's path ((N, 6) rows t, x, y, theta, vx, vy at each sub-step's end, see
+    ``PointMassRobot.path``): position interpolated (exact: it moves straight within a
+    sub-step), the velocity of the sub-step that ends there, the F_o of the tick that
+    commanded it, and the footprint's clearance."""
+    from wallguard.runtime.perceivers import SceneGeometry
+
+    first = np.array([[0.0, start[0], start[1], start[2], v0[0], v0[1]]])
+    path = np.concatenate([first, path]) if len(path) else first
+    end = float(path[-1, 0])
+    times = np.round(np.arange(0.0, end + 1e-9, scene.dt), 9)
+    times = times[times <= end + 1e-9]
+    rows = np.zeros((len(times), len(TRAJECTORY_COLUMNS)))
+    rows[:, 0] = times
+    rows[:, 1] = np.interp(times, path[:, 0], path[:, 1])
+    rows[:, 2] = np.interp(times, path[:, 0], path[:, 2])
+    segment = np.minimum(np.searchsorted(path[:, 0], times - 1e-9), len(path) - 1)
+    rows[:, 3] = path[segment, 3]
+    rows[:, 4:6] = path[segment, 4:6]
+    rows[:, 6] = np.hypot(rows[:, 4], rows[:, 5])
+    if ticks:
+        tick_times = np.array([t.t for t in ticks])
+        forces = np.array([t.force for t in ticks]).reshape(-1, 2)
+        which = np.clip(np.searchsorted(tick_times, times - 1e-9) - 1, 0, len(ticks) - 1)
+        rows[:, 7:9] = forces[which]
+        rows[0, 7:9] = 0.0
+    geometry = SceneGeometry(scene)
+    if geometry.count:
+        rows[:, 9] = geometry.clearances(rows[:, 1:3], times).min(axis=1)
+    else:
+        rows[:, 9] = np.nan
+    return rows
+
+
+def goal_reached(scene: Scene, trajectory: FloatArray) -> tuple[bool, float | None]:
+    """Whether the goal was reached (within ``goal_tolerance``) and when, seconds."""
+    r = scene.robot
+    if r.mode != "goal" or r.goal is None or len(trajectory) == 0:
+        return False, None
+    gap = np.hypot(trajectory[:, 1] - r.goal[0], trajectory[:, 2] - r.goal[1])
+    hits = np.nonzero(gap <= r.goal_tolerance)[0]
+    if hits.size == 0:
+        return False, None
+    return True, float(trajectory[hits[0], 0])
+
+
+def run_details(
+    scene: Scene,
+    ticks: list[Tick],
+    *,
+    robot: str,
+    perception: str,
+    control_period: float,
+    substep: float,
+    limit: float,
+    requested: FloatArray,
+    end: str,
+    guard: Any = None,
+) -> dict[str, Any]:
+    """The run's own figures beside :func:`summarise`'s (docs/simulation.md): what ran,
+    how it ended, whether the operator's speed was clipped, and what the guard did."""
+    asked = float(np.hypot(*requested))
+    out: dict[str, Any] = {
+        "robot": robot,
+        "perception": perception,
+        "frames": len(ticks),
+        "end": end,
+        "control_period_s": control_period,
+        "model_substep_s": substep,
+        "speed_limit_mps": limit,
+        "nominal_speed_mps": asked,
+        "nominal_clipped": bool(asked > limit or any(t.nominal_clipped for t in ticks)),
+        "final_speed_mps": ticks[-1].speed if ticks else 0.0,
+    }
+    out["guard"] = guard_summary(ticks) if guard is not None else None
+    return out
+
+
+def guard_summary(ticks: list[Tick]) -> dict[str, Any]:
+    """What the velocity guard did over a run: how often it changed the model's velocity
+    (intervention), how often it braked harder than comfort (emergency), by how much it
+    slowed the robot, and the rules that bound."""
+    n = max(len(ticks), 1)
+    limited = [t for t in ticks if t.limited]
+    reasons: dict[str, int] = {}
+    for t in ticks:
+        reasons[t.guard_reason] = reasons.get(t.guard_reason, 0) + 1
+    cut = [
+        float(np.hypot(*t.model_velocity)) - t.speed for t in ticks if t.model_velocity is not None
+    ]
+    return {
+        "intervention_fraction": len(limited) / n,
+        "emergency_frames": sum(1 for t in ticks if t.emergency),
+        "max_speed_cut_mps": max(cut, default=0.0),
+        "reasons": reasons,
+    }
+
+
+def strict_json(value: Any) -> Any:
+    """``value`` with every non-finite float replaced by None (strict JSON: no NaN or
+    Infinity), recursively through dicts, lists and tuples."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: strict_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [strict_json(v) for v in value]
+    return value
 
 
 def summarise(
     trajectory: FloatArray, scene: Scene, reached: bool, time_to_goal: float | None
 ) -> dict[str, Any]:
-    """The run's metrics (see ``summary.json`` in the README)."""
+    """The run's motion metrics (docs/simulation.md); clearances are None (JSON null)
+    without obstacles."""
     t = trajectory[:, 0]
     xy = trajectory[:, 1:3]
     v = trajectory[:, 4:6]
     speed = trajectory[:, 6]
     clearance = trajectory[:, 9]
     finite = clearance[np.isfinite(clearance)]
-    min_clearance = float(finite.min()) if finite.size else float("inf")
+    min_clearance: float | None = float(finite.min()) if finite.size else None
     moving = np.nonzero(speed >= REST_SPEED)[0]
     # at rest from some time on, until the end, and not because the goal was reached
     if moving.size == 0:
@@ -268,7 +461,7 @@ def summarise(
     return {
         "scene": scene.name,
         "reached_goal": bool(reached),
-        "collided": bool(min_clearance < 0.0),
+        "collided": bool(min_clearance is not None and min_clearance < 0.0),
         "min_clearance_m": min_clearance,
         "final_clearance_m": float(clearance[-1]) if np.isfinite(clearance[-1]) else None,
         "time_s": float(t[-1]),
@@ -306,7 +499,10 @@ def compare_runs(
         for key in COMPARED
     }
     return SimulationResult(
-        trajectory=perceived.trajectory, summary=summary, params=perceived.params
+        trajectory=perceived.trajectory,
+        summary=summary,
+        params=perceived.params,
+        ticks=perceived.ticks,
     )
 
 
@@ -324,7 +520,7 @@ def write_outputs(result: SimulationResult, out_dir: Path) -> dict[str, Path]:
     for row in result.trajectory:
         writer.writerow([f"{v:.6f}" if math.isfinite(v) else "nan" for v in row])
     write_atomic(paths["trajectory"], text.getvalue())
-    write_json_atomic(paths["summary"], result.summary)
+    write_json_atomic(paths["summary"], strict_json(result.summary), allow_nan=False)
     write_json_atomic(paths["params"], result.params.to_dict())
     return paths
 

@@ -19,8 +19,9 @@ holonomic back-end (the paper's point mass) the model's sub-step velocities - wr
 them to the robot, and stamps every stage (:class:`~wallguard.runtime.stamps.FrameTimes`).
 Sinks (file writers, the rerun logger) receive each :class:`Tick`.
 
-:func:`run_live` drives the loop in (real or virtual) time with the safety stops; every
-run (``wallguard sim``, ``paper``, ``live``, ``process``) goes through it.
+:func:`run_live` drives the loop in (real or virtual) time with the safety stops,
+:func:`run_virtual` in simulated time at a fixed frame period (the simulator); every run
+(``wallguard sim``, ``paper``, ``live``, ``process``) goes through :meth:`Loop.tick`.
 """
 
 from __future__ import annotations
@@ -421,16 +422,16 @@ class Loop:
         # the operator never asks the model for more than the robot may do
         limit = self.settings.speed_limit
         asked = math.hypot(float(nominal[0]), float(nominal[1]))
+        if not math.isfinite(asked):
+            message = f"the operator's nominal velocity is not finite: {nominal.tolist()}"
+            raise LoopError(message)
         nominal_clipped = asked > limit
         if nominal_clipped:
             nominal = nominal * (limit / asked)
-        if not np.all(np.isfinite(nominal)):
-            message = f"the operator's nominal velocity is not finite: {nominal.tolist()}"
-            raise LoopError(message)
         result = self.controller.step(
             position, obstacles_world, nominal, dt, obstacle_velocities=velocities_world
         )
-        model_velocity = np.asarray(result.velocity, dtype=np.float64).copy()
+        model_velocity = result.velocity
         velocity = model_velocity
         profile = result.profile
         emergency = False
@@ -504,11 +505,11 @@ class Loop:
             obstacles=perceived.obstacles,
             obstacles_world=obstacles_world,
             velocities_world=velocities_world,
-            layers=np.asarray(result.forces.layer, dtype=np.int64).reshape(-1),
+            layers=result.forces.layer,
             nominal=nominal,
             velocity=velocity,
-            force=np.asarray(result.force, dtype=np.float64).copy(),
-            layer_forces=np.asarray(result.forces.per_layer, dtype=np.float64).copy(),
+            force=result.force,
+            layer_forces=result.forces.per_layer,
             wheels=(float(wheels[0]), float(wheels[1])),
             saturated=bool(result.saturated),
             times=times,
@@ -529,6 +530,41 @@ class Loop:
 
 
 # -- driving the loop --------------------------------------------------------------------
+
+
+def run_virtual(
+    loop: Loop,
+    frame: Callable[[float, int], Frame],
+    period: float,
+    duration: float,
+    *,
+    on_tick: Callable[[Tick], None] | None = None,
+) -> RunReport:
+    """Drive the loop in simulated time: a frame every ``period`` seconds from t = 0 to
+    ``duration`` inclusive (``frame(t, index)`` renders or stamps it at the robot's pose
+    then), the robot advanced to each frame's time first; ends early when the operator
+    is done. The simulator's driver (``wallguard sim``, ``paper``): a virtual sensor
+    never stalls, so the stall and link stops of :func:`run_live` have nothing to do;
+    the tick itself is the one every run goes through."""
+    report = RunReport(reason="duration")
+    frames = math.floor(duration / period + 1e-9) + 1
+    try:
+        for index in range(frames):
+            if loop.operator.finished:
+                report.reason = "operator"
+                break
+            t = index * period
+            loop.robot.advance(t)
+            tick = loop.tick(frame(t, index), arrival=t)
+            report.ticks += 1
+            if on_tick is not None:
+                on_tick(tick)
+    except BaseException:
+        loop.robot.stop()
+        raise
+    report.duration = (report.ticks - 1) * period if report.ticks else 0.0
+    loop.robot.stop()
+    return report
 
 
 class LiveSource(Protocol):
@@ -734,5 +770,6 @@ __all__ = [
     "base_to_world",
     "rotate_to_world",
     "run_live",
+    "run_virtual",
     "world_to_base",
 ]

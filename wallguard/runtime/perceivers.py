@@ -251,52 +251,28 @@ class SceneGeometry:
                 self.kind[k] = self.MESH
                 self.origin[k] = item.position[:2]
         self.meshes = np.nonzero(self.kind == self.MESH)[0]
-        self._circles = np.nonzero(self.kind == self.CIRCLE)[0]
-        self._boxes = np.nonzero(self.kind == self.BOX)[0]
         self._mesh_clearance: Any = None
-
-    def _local(
-        self, centres: FloatArray, origins: FloatArray, k: npt.NDArray[np.int64]
-    ) -> tuple[FloatArray, FloatArray]:
-        """Centres in each box's frame: (..., B) x and y."""
-        dx = centres[..., 0:1] - origins[..., k, 0]
-        dy = centres[..., 1:2] - origins[..., k, 1]
-        c, s = self.cos[k], self.sin[k]
-        return c * dx + s * dy, -s * dx + c * dy
 
     def nearest(self, centre: npt.ArrayLike, t: float = 0.0) -> FloatArray:
         """(P + J, 2) metres, world frame: each footprint's point nearest ``centre``
         ((2,) metres) at scene time ``t`` (X_o of a robot centred there)."""
+        from wallguard.runtime.geometry_kernels import nearest_points
+
         p = np.asarray(centre, dtype=np.float64).reshape(2)
-        origin = self.origin + t * self.velocity
-        out = origin.copy()  # points (and meshes, replaced below)
-        k = self._circles
-        if len(k):
-            d = p - origin[k]
-            norm = np.hypot(d[:, 0], d[:, 1])
-            safe = np.where(norm > 0.0, norm, 1.0)
-            on = origin[k] + d * (self.radius[k] / safe)[:, None]
-            on[norm == 0.0] = origin[k][norm == 0.0] + np.stack(
-                [self.radius[k][norm == 0.0], np.zeros(int((norm == 0.0).sum()))], axis=1
-            )
-            out[k] = on
-        k = self._boxes
-        if len(k):
-            lx, ly = self._local(p.reshape(1, 2), origin, k)
-            lx, ly = lx[0], ly[0]
-            hx, hy = self.half[k, 0], self.half[k, 1]
-            cx, cy = np.clip(lx, -hx, hx), np.clip(ly, -hy, hy)
-            inside = (np.abs(lx) < hx) & (np.abs(ly) < hy)
-            if inside.any():
-                # from inside, the nearest boundary point is on the closest side
-                to_x = np.copysign(hx, np.where(lx != 0.0, lx, 1.0))
-                to_y = np.copysign(hy, np.where(ly != 0.0, ly, 1.0))
-                x_side = (hx - np.abs(lx)) <= (hy - np.abs(ly))
-                cx = np.where(inside & x_side, to_x, cx)
-                cy = np.where(inside & ~x_side, to_y, cy)
-            c, s = self.cos[k], self.sin[k]
-            out[k, 0] = c * cx - s * cy + origin[k, 0]
-            out[k, 1] = s * cx + c * cy + origin[k, 1]
+        out = np.empty((self.count, 2))
+        nearest_points(
+            self.kind,
+            self.origin,
+            self.velocity,
+            self.radius,
+            self.half,
+            self.cos,
+            self.sin,
+            float(p[0]),
+            float(p[1]),
+            float(t),
+            out,
+        )
         for m in self.meshes:
             out[m] = nearest_point_xy(self.scene.obstacles[m], p, t)
         return out
@@ -305,21 +281,26 @@ class SceneGeometry:
         """(T, P + J) metres: signed clearance between the robot's footprint (its
         circle of ``scene.robot.radius``) centred at each of ``centres`` ((T, 2)
         metres) at ``times`` ((T,) seconds) and each footprint; negative on contact.
-        The same figures as ``datasets.geometry.Clearance`` (exact for these shapes)."""
-        c = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
-        t = np.asarray(times, dtype=np.float64).reshape(-1)
-        origins = self.origin[None, :, :] + t[:, None, None] * self.velocity[None, :, :]
-        d = c[:, None, :] - origins
-        distance = np.hypot(d[..., 0], d[..., 1])  # points: to the point
-        distance[:, self._circles] -= self.radius[self._circles]
-        k = self._boxes
-        if len(k):
-            lx, ly = self._local(c, origins, k)
-            qx = np.abs(lx) - self.half[k, 0]
-            qy = np.abs(ly) - self.half[k, 1]
-            outside = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0))
-            distance[:, k] = outside + np.minimum(np.maximum(qx, qy), 0.0)
-        out = distance - self.scene.robot.radius
+        Exact for points, circles, boxes and drop-offs (``datasets.geometry.Clearance``,
+        python-fcl's GJK, agrees within 0.5 mm); meshes through ``Clearance``."""
+        from wallguard.runtime.geometry_kernels import signed_distances
+
+        c = np.ascontiguousarray(centres, dtype=np.float64).reshape(-1, 2)
+        t = np.ascontiguousarray(times, dtype=np.float64).reshape(-1)
+        out = np.empty((len(c), self.count))
+        signed_distances(
+            self.kind,
+            self.origin,
+            self.velocity,
+            self.radius,
+            self.half,
+            self.cos,
+            self.sin,
+            c,
+            t,
+            out,
+        )
+        out -= self.scene.robot.radius
         if len(self.meshes):
             if self._mesh_clearance is None:
                 from dataclasses import replace
@@ -569,7 +550,7 @@ class DepthObstacleSource:
         )
         self.log.t.append(float(t))
         self.log.poses.append(pose)
-        self.log.obstacles.append(perceived.obstacles)
+        self.log.obstacles.append(tuple(perceived.obstacles))
         self.log.timings.append(dict(perceived.timings))
         self.log.render_s.append(rendered - started)
         return base_to_world(pose, nearest), perceived.velocities_world

@@ -34,6 +34,7 @@ from robot.diffdrive import DiffDriveParams, DiffDriveRobot, wrap_angle
 from wallguard.runtime.loop import RobotLinkError, RobotSafetyStop
 
 Pose = tuple[float, float, float]
+FloatArray = npt.NDArray[np.float64]
 
 
 class SimRobot:
@@ -103,6 +104,7 @@ class PointMassRobot:
         pose: (x, y, theta) at ``start_time``, metres and radians.
         velocity: (vx, vy) m/s it already moves at (the paper's runs start at speed).
         start_time: the clock time of ``pose``, seconds.
+        log: keep the path sub-step by sub-step (:meth:`path`).
     """
 
     holonomic = True
@@ -113,8 +115,10 @@ class PointMassRobot:
         velocity: tuple[float, float] = (0.0, 0.0),
         *,
         start_time: float = 0.0,
+        log: bool = False,
     ) -> None:
         self._x, self._y, self._theta = (float(v) for v in pose)
+        self.log: list[FloatArray] | None = [] if log else None
         self._v = (float(velocity[0]), float(velocity[1]))
         self._t = float(start_time)
         self._profile = np.array([self._v], dtype=np.float64)
@@ -135,7 +139,7 @@ class PointMassRobot:
         self, profile: npt.ArrayLike, step: float, intent: npt.ArrayLike = (0.0, 0.0)
     ) -> None:
         path = np.asarray(profile, dtype=np.float64).reshape(-1, 2)
-        if len(path) == 0 or not np.all(np.isfinite(path)) or not (step > 0):
+        if len(path) == 0 or not math.isfinite(float(path.sum())) or not (step > 0):
             message = f"PointMassRobot.drive_velocity: expected (n >= 1, 2) finite m/s and a step > 0 s, got shape {path.shape}, step {step!r}"
             raise ValueError(message)
         self._profile = path
@@ -159,28 +163,67 @@ class PointMassRobot:
 
     def advance(self, now: float) -> None:
         remaining = now - self._t
-        if remaining <= 0.0:
+        if remaining <= 1e-12:
             return
         if self._heading is not None:
             self._theta = self._heading
-        x, y = self._x, self._y
         path = self._profile
         last = len(path) - 1
-        k, left = self._segment, self._segment_left
-        while remaining > 1e-12:
-            h = remaining if k >= last else min(left, remaining)
-            vx, vy = path[k]
-            x += h * vx
-            y += h * vy
-            remaining -= h
-            left -= h
-            self._v = (float(vx), float(vy))
-            if k < last and left <= 1e-12:
-                k += 1
-                left = self._step
-        self._x, self._y = x, y
-        self._segment, self._segment_left = k, left
+        k = self._segment
+        step = self._step
+        if k == 0 and self._segment_left == step and abs(remaining - len(path) * step) <= 1e-9:
+            # the common case: the clock moved on by exactly the profile's length
+            steps = path * step
+            if self.log is not None:
+                xy = np.cumsum(steps, axis=0)
+                xy[:, 0] += self._x
+                xy[:, 1] += self._y
+                rows = np.empty((len(path), 6))
+                rows[:, 0] = self._t + step * np.arange(1, len(path) + 1)
+                rows[:, 1:3] = xy
+                rows[:, 3] = self._theta
+                rows[:, 4:6] = path
+                self.log.append(rows)
+                self._x, self._y = float(xy[-1, 0]), float(xy[-1, 1])
+            else:
+                total = steps.sum(axis=0)
+                self._x += float(total[0])
+                self._y += float(total[1])
+            self._v = (float(path[-1, 0]), float(path[-1, 1]))
+            self._segment, self._segment_left = last, math.inf  # the last one is held
+            self._t = now
+            return
+        # the segments from the current one on: what is left of it, full steps, the last held
+        n = last - k + 1
+        durations = np.full(n, self._step)
+        durations[0] = self._segment_left
+        durations[-1] = math.inf if n > 1 else remaining
+        ends = np.cumsum(durations)
+        used = int(np.searchsorted(ends, remaining - 1e-12)) + 1  # segments touched
+        h = durations[:used].copy()
+        h[-1] = remaining - (ends[used - 2] if used > 1 else 0.0)
+        v = path[k : k + used]
+        steps = h[:, None] * v
+        if self.log is not None:
+            xy = np.array([self._x, self._y]) + np.cumsum(steps, axis=0)
+            times = self._t + np.cumsum(h)
+            self.log.append(np.column_stack([times, xy, np.full(used, self._theta), v]))
+        self._x += float(steps[:, 0].sum())
+        self._y += float(steps[:, 1].sum())
+        self._v = (float(v[-1, 0]), float(v[-1, 1]))
+        k_end = k + used - 1
+        left = float(durations[used - 1] - h[-1])
+        if k_end < last and left <= 1e-12:
+            k_end, left = k_end + 1, self._step
+        self._segment, self._segment_left = k_end, left
         self._t = now
+
+    def path(self) -> FloatArray:
+        """(N, 6) rows (t, x, y, theta, vx, vy) at the end of every sub-step moved so
+        far (with ``log=True``): the point mass's exact path, piecewise linear."""
+        if not self.log:
+            return np.zeros((0, 6))
+        return np.concatenate(self.log)
 
     def close(self) -> None:
         self.stop()

@@ -1,0 +1,100 @@
+"""Compiled nearest points and clearances of primitive footprints (numba, cached):
+the inner loops of :class:`wallguard.runtime.perceivers.SceneGeometry`.
+
+Footprints are points (kind 0), circles (1, ``radius``) and boxes (2, half sizes
+``half``, turned by the angle whose cosine and sine are ``cos``, ``sin``); kind 3
+(meshes) is left to the caller. Positions are ``origin + t * velocity``, world frame,
+metres.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@nb.njit(cache=True, nogil=True)
+def nearest_points(
+    kind: npt.NDArray[np.int64],
+    origin: FloatArray,
+    velocity: FloatArray,
+    radius: FloatArray,
+    half: FloatArray,
+    cos: FloatArray,
+    sin: FloatArray,
+    px: float,
+    py: float,
+    t: float,
+    out: FloatArray,
+) -> None:
+    """Each footprint's point nearest (px, py) at time t into ``out`` (P, 2)."""
+    for k in range(kind.shape[0]):
+        ox = origin[k, 0] + t * velocity[k, 0]
+        oy = origin[k, 1] + t * velocity[k, 1]
+        if kind[k] == 1:
+            dx, dy = px - ox, py - oy
+            norm = math.hypot(dx, dy)
+            if norm == 0.0:
+                out[k, 0], out[k, 1] = ox + radius[k], oy
+            else:
+                out[k, 0] = ox + dx * (radius[k] / norm)
+                out[k, 1] = oy + dy * (radius[k] / norm)
+        elif kind[k] == 2:
+            c, s = cos[k], sin[k]
+            rx, ry = px - ox, py - oy
+            lx = c * rx + s * ry
+            ly = -s * rx + c * ry
+            hx, hy = half[k, 0], half[k, 1]
+            cx = min(max(lx, -hx), hx)
+            cy = min(max(ly, -hy), hy)
+            if abs(lx) < hx and abs(ly) < hy:
+                # inside: the nearest boundary point is on the closest side
+                if hx - abs(lx) <= hy - abs(ly):
+                    cx = math.copysign(hx, lx if lx != 0.0 else 1.0)
+                    cy = ly
+                else:
+                    cx = lx
+                    cy = math.copysign(hy, ly if ly != 0.0 else 1.0)
+            out[k, 0] = c * cx - s * cy + ox
+            out[k, 1] = s * cx + c * cy + oy
+        else:
+            out[k, 0], out[k, 1] = ox, oy
+
+
+@nb.njit(cache=True, nogil=True)
+def signed_distances(
+    kind: npt.NDArray[np.int64],
+    origin: FloatArray,
+    velocity: FloatArray,
+    radius: FloatArray,
+    half: FloatArray,
+    cos: FloatArray,
+    sin: FloatArray,
+    centres: FloatArray,
+    times: FloatArray,
+    out: FloatArray,
+) -> None:
+    """Signed distance (negative inside) from each of ``centres`` (T, 2) at ``times``
+    (T,) to each footprint, into ``out`` (T, P)."""
+    for row in range(centres.shape[0]):
+        px, py, t = centres[row, 0], centres[row, 1], times[row]
+        for k in range(kind.shape[0]):
+            ox = origin[k, 0] + t * velocity[k, 0]
+            oy = origin[k, 1] + t * velocity[k, 1]
+            rx, ry = px - ox, py - oy
+            if kind[k] == 2:
+                c, s = cos[k], sin[k]
+                qx = abs(c * rx + s * ry) - half[k, 0]
+                qy = abs(-s * rx + c * ry) - half[k, 1]
+                outside = math.hypot(max(qx, 0.0), max(qy, 0.0))
+                out[row, k] = outside + min(max(qx, qy), 0.0)
+            else:
+                out[row, k] = math.hypot(rx, ry) - (radius[k] if kind[k] == 1 else 0.0)
+
+
+__all__ = ["nearest_points", "signed_distances"]
