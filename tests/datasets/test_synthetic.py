@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 
@@ -23,6 +24,7 @@ from datasets.trajectory import (
 )
 from datasets.truth import FrameTruth, GroundTruth
 from interfaces.scene import BoxObstacle, PointObstacle, RobotSpec, Scene
+from interfaces.sensor import Intrinsics
 from interfaces.state import RobotState
 
 
@@ -167,3 +169,35 @@ def test_arbitrary_trajectory_text_raises_only_render_errors(tmp_path, content):
     except RenderError:
         return
     assert all(b.t > a.t for a, b in itertools.pairwise(states))
+
+
+def test_render_frames_deliver_exactly_what_one_sense_depth_step_gives(small_scene):
+    from datasets.render import SceneRenderer
+    from datasets.synthetic import raw_depth, sense_depth
+
+    preset = load_preset("realsense-d435")
+    small = dataclasses.replace(
+        preset.sensor,
+        intrinsics=Intrinsics(80, 60, 60.0, 60.0, 39.5, 29.5),
+    )
+    preset = dataclasses.replace(preset, sensor=small)
+    states = [RobotState(t=0.1 * k, x=0.2 * k, y=0.0, theta=0.0) for k in range(3)]
+    rendered = [r.frame.depth for r in render_frames(small_scene, preset, states, seed=11)]
+    rng = np.random.default_rng(11)
+    renderer = SceneRenderer(small_scene)
+    for depth, state in zip(rendered, states, strict=True):
+        exact, sensed = sense_depth(renderer, small, preset.noise, state, rng)
+        np.testing.assert_array_equal(depth, sensed)
+        assert sensed.dtype == np.float32 and (sensed == 0).any() and (sensed > 0).any()
+        assert exact.depth.shape == sensed.shape
+        raw = raw_depth(sensed, small)
+        assert raw.dtype == np.uint16
+        np.testing.assert_array_equal(raw, np.rint(sensed * 1000.0).astype(np.uint16))
+
+
+@pytest.mark.parametrize("seed", [-1, 1.5, True])
+def test_a_noise_seed_must_be_a_non_negative_integer(small_scene, seed):
+    preset = load_preset("ideal")
+    state = RobotState(t=0.0, x=0.0, y=0.0, theta=0.0)
+    with pytest.raises(RenderError, match=r"the noise seed must be an integer >= 0"):
+        next(render_frames(small_scene, preset, [state], seed=seed))
