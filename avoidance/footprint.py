@@ -248,26 +248,24 @@ def _rectangle_nearest(
     q = np.abs(local) - half  # per-axis excess over the half-size
     outside = (q > 0.0).any(axis=1)
     # outside: the nearest point is the clamp; the normal points from it to the point
-    clamped = np.clip(local, -half, half)
-    gap = local - clamped
-    gap_len = np.hypot(gap[:, 0], gap[:, 1])
-    safe = np.where(gap_len > 0.0, gap_len, 1.0)
-    # inside (or on the boundary): the nearest side; its outward normal
-    sign = np.where(local >= 0.0, 1.0, -1.0)
-    x_side = q[:, 0] >= q[:, 1]
-    side_point = np.where(
-        x_side[:, None],
-        np.stack([sign[:, 0] * hx, local[:, 1]], axis=1),
-        np.stack([local[:, 0], sign[:, 1] * hy], axis=1),
-    )
-    side_normal = np.where(
-        x_side[:, None],
-        np.stack([sign[:, 0], np.zeros(len(local))], axis=1),
-        np.stack([np.zeros(len(local)), sign[:, 1]], axis=1),
-    )
-    distance = np.where(outside, gap_len, np.maximum(q[:, 0], q[:, 1]))
-    boundary = np.where(outside[:, None], clamped, side_point)
-    normal = np.where((outside & (gap_len > 0.0))[:, None], gap / safe[:, None], side_normal)
+    boundary = np.clip(local, -half, half)
+    gap = local - boundary
+    distance = np.hypot(gap[:, 0], gap[:, 1])
+    normal = gap / np.where(distance > 0.0, distance, 1.0)[:, None]
+    # inside (or on the boundary): the nearest side, and its outward normal
+    flat = ~outside | (distance == 0.0)
+    if flat.any():
+        sign = np.where(local[flat] >= 0.0, 1.0, -1.0)
+        x_side = q[flat, 0] >= q[flat, 1]
+        side = local[flat].copy()
+        side_normal = np.zeros_like(side)
+        side[x_side, 0] = sign[x_side, 0] * hx
+        side[~x_side, 1] = sign[~x_side, 1] * hy
+        side_normal[x_side, 0] = sign[x_side, 0]
+        side_normal[~x_side, 1] = sign[~x_side, 1]
+        boundary[flat] = side
+        normal[flat] = side_normal
+        distance[flat] = np.maximum(q[flat, 0], q[flat, 1])
     return distance, boundary, normal
 
 

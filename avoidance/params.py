@@ -26,13 +26,13 @@ Parameter file (TOML)::
 
 from __future__ import annotations
 
-import math
 import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
 from avoidance.errors import ParameterError
+from interfaces.validation import check_number
 
 PRESETS_DIR = Path(__file__).resolve().parent / "presets"
 
@@ -44,28 +44,76 @@ Axes = tuple[float, float]
 DEFAULT_ROBOT_DAMPING = 2.0
 
 
-def _axes(where: str, name: str, value: Any, *, positive: bool = False) -> Axes:
-    """Normalise a scalar or a pair to a (x, y) tuple of finite non-negative floats."""
+@dataclass(frozen=True, slots=True)
+class Range:
+    """A physical range for one parameter: [low, high] in ``unit`` (low excluded if asked)."""
+
+    low: float
+    high: float
+    unit: str
+    low_open: bool = False
+
+
+#: The physical range of every impedance parameter (docs/safety.md gives the reasons).
+#: Values outside are refused when a file is loaded or a dataclass is built: at the top end
+#: they silently switch avoidance off (M, K_e, B_e huge) or cannot be integrated (K), at the
+#: bottom they divide by nothing (B_e).
+RANGES: dict[str, Range] = {
+    "Layer.radius": Range(0.0, 10.0, "m", low_open=True),
+    "Layer.mass": Range(0.0, 200.0, "kg"),
+    "Layer.damping": Range(0.0, 1.0e4, "N s/m"),
+    "Layer.stiffness": Range(0.0, 1.0e5, "N/m"),
+    "RobotImpedance.mass": Range(0.0, 200.0, "kg"),
+    "RobotImpedance.damping": Range(0.05, 100.0, "N s/m"),
+    "RobotImpedance.stiffness": Range(0.0, 1000.0, "N/m"),
+    "ImpedanceParams.max_penetration_rate": Range(0.0, 10.0, "m/s", low_open=True),
+}
+
+#: The stiffest band the integrator accepts, 1/s: K / (B + B_e) at most this, so that
+#: :func:`avoidance.stable_substep` keeps h K / (B + B_e) <= 1/2 above its 0.2 ms floor.
+MAX_STIFFNESS_RATE = 2500.0
+#: The slowest the robot's correction may respond, seconds: M_e / B_e at most this.
+MAX_ROBOT_TIME_CONSTANT = 10.0
+
+
+def _scalar(where: str, name: str, value: Any) -> float:
+    """A finite number in the physical range of ``name``."""
+    r = RANGES[name]
+    return check_number(
+        f"{where}.{name.split('.')[1]} ({r.unit})",
+        value,
+        low=r.low,
+        high=r.high,
+        low_open=r.low_open,
+        error=ParameterError,
+    )
+
+
+def _axes(where: str, name: str, value: Any) -> Axes:
+    """Normalise a scalar or a pair to a (x, y) tuple of floats in the range of ``name``."""
+    label = f"{where}.{name.split('.')[1]}"
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         pair: tuple[Any, ...] = (value, value)
     elif isinstance(value, (list, tuple)):
         pair = tuple(value)
     else:
-        message = f"{where}.{name} must be a number or a pair [x, y], got {value!r}"
+        message = f"{label} must be a number or a pair [x, y], got {value!r}"
         raise ParameterError(message)
     if len(pair) != 2:
-        message = f"{where}.{name} must have 2 elements (x, y axes), got {len(pair)}: {value!r}"
+        message = f"{label} must have 2 elements (x, y axes), got {len(pair)}: {value!r}"
         raise ParameterError(message)
-    out = []
-    for v in pair:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            message = f"{where}.{name} must hold finite numbers, got {value!r}"
-            raise ParameterError(message)
-        if v < 0 or (positive and v <= 0):
-            rule = "> 0" if positive else ">= 0"
-            message = f"{where}.{name} must be {rule} on both axes, got {value!r}"
-            raise ParameterError(message)
-        out.append(float(v))
+    r = RANGES[name]
+    out = [
+        check_number(
+            f"{label}[{axis}] ({r.unit})",
+            v,
+            low=r.low,
+            high=r.high,
+            low_open=r.low_open,
+            error=ParameterError,
+        )
+        for axis, v in zip("xy", pair)
+    ]
     return (out[0], out[1])
 
 
@@ -79,21 +127,18 @@ class Layer:
     stiffness: Axes = (0.0, 0.0)
 
     def __post_init__(self) -> None:
-        r = self.radius
-        if isinstance(r, bool) or not isinstance(r, (int, float)) or not math.isfinite(r) or r <= 0:
-            message = f"Layer.radius must be a finite number > 0 (metres), got {r!r}"
-            raise ParameterError(message)
-        object.__setattr__(self, "radius", float(r))
-        object.__setattr__(self, "mass", _axes("Layer", "mass", self.mass))
-        object.__setattr__(self, "damping", _axes("Layer", "damping", self.damping))
-        object.__setattr__(self, "stiffness", _axes("Layer", "stiffness", self.stiffness))
+        object.__setattr__(self, "radius", _scalar("Layer", "Layer.radius", self.radius))
+        object.__setattr__(self, "mass", _axes("Layer", "Layer.mass", self.mass))
+        object.__setattr__(self, "damping", _axes("Layer", "Layer.damping", self.damping))
+        object.__setattr__(self, "stiffness", _axes("Layer", "Layer.stiffness", self.stiffness))
 
 
 @dataclass(frozen=True, slots=True)
 class RobotImpedance:
     """The robot's M_e [kg], B_e [N s/m] and K_e [N/m] of eq. 7 (diagonal, per axis).
 
-    B_e must be positive: eq. 9 divides by it.
+    B_e must be positive: eq. 9 divides by it; M_e / B_e (the time the correction takes to
+    respond) is at most :data:`MAX_ROBOT_TIME_CONSTANT`.
     """
 
     mass: Axes = (0.0, 0.0)
@@ -101,11 +146,18 @@ class RobotImpedance:
     stiffness: Axes = (0.0, 0.0)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "mass", _axes("RobotImpedance", "mass", self.mass))
-        object.__setattr__(
-            self, "damping", _axes("RobotImpedance", "damping", self.damping, positive=True)
-        )
-        object.__setattr__(self, "stiffness", _axes("RobotImpedance", "stiffness", self.stiffness))
+        w = "RobotImpedance"
+        object.__setattr__(self, "mass", _axes(w, "RobotImpedance.mass", self.mass))
+        object.__setattr__(self, "damping", _axes(w, "RobotImpedance.damping", self.damping))
+        object.__setattr__(self, "stiffness", _axes(w, "RobotImpedance.stiffness", self.stiffness))
+        for m, b in zip(self.mass, self.damping):
+            if m / b > MAX_ROBOT_TIME_CONSTANT:
+                message = (
+                    f"RobotImpedance: M_e / B_e = {m!r} / {b!r} = {m / b:.3g} s; the correction "
+                    f"would take longer than {MAX_ROBOT_TIME_CONSTANT:g} s to act (avoidance "
+                    "effectively off): lower the mass or raise the damping"
+                )
+                raise ParameterError(message)
 
 
 @dataclass(frozen=True, slots=True)
@@ -153,10 +205,29 @@ class ImpedanceParams:
         if self.damping_mode not in ("both", "approach"):
             message = f"ImpedanceParams.damping_mode must be 'both' or 'approach', got {self.damping_mode!r}"
             raise ParameterError(message)
-        rate = self.max_penetration_rate
-        if not (isinstance(rate, (int, float)) and rate > 0):
-            message = f"ImpedanceParams.max_penetration_rate must be > 0 (m/s), got {rate!r}"
-            raise ParameterError(message)
+        rate = _scalar(
+            "ImpedanceParams", "ImpedanceParams.max_penetration_rate", self.max_penetration_rate
+        )
+        object.__setattr__(self, "max_penetration_rate", rate)
+        self._check_stiffness_rates()
+
+    def _check_stiffness_rates(self) -> None:
+        """Every band's K / (B + B_e) within :data:`MAX_STIFFNESS_RATE` (integrable)."""
+        b_e = min(self.robot.damping)
+        for i in range(len(self.layers)):
+            acting = (
+                self.layers[: i + 1] if self.layering == "cumulative" else self.layers[i : i + 1]
+            )
+            k = sum(max(layer.stiffness) for layer in acting)
+            b = sum(min(layer.damping) for layer in acting)
+            if k / (b + b_e) > MAX_STIFFNESS_RATE:
+                message = (
+                    f"ImpedanceParams.layers[{i}] (q = {self.layers[i].radius:g} m): "
+                    f"K / (B + B_e) = {k:g} / {b + b_e:g} = {k / (b + b_e):.4g} 1/s exceeds "
+                    f"{MAX_STIFFNESS_RATE:g} 1/s: the wall is too stiff for its damping to be "
+                    "integrated (lower K or raise B or B_e)"
+                )
+                raise ParameterError(message)
 
     @property
     def radii(self) -> tuple[float, ...]:

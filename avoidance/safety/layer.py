@@ -182,6 +182,11 @@ class SafetyLayer:
         out, accel = self._track(target, dt)
         if reason == "free" and _norm(out - target) > 1e-9:
             reason = "comfort"
+        # never faster than the operator asked, except while braking down to it
+        out_speed, asked, before = _norm(out), _norm(wanted), _norm(self._v)
+        if out_speed > asked and out_speed > before:
+            out = out * (max(asked, before) / out_speed)
+            accel = (out - self._v) / dt
 
         # §1: an emergency stop where the comfortable output cannot stop in time
         emergency = False
@@ -262,9 +267,13 @@ class SafetyLayer:
         accel = _clip_norm(a + _clip_norm(desired - a, j_max * dt), a_max)
         out = v + accel * dt
         if gap > 0.0 and float(error @ (target - out)) <= 0.0:
-            # this step reaches (or would pass) the target: land on it
-            out = target.copy()
-            accel = (target - v) / dt
+            # this step reaches (or would pass) the target: land on it where the jerk limit
+            # allows (a target that moved towards the output may not allow it: then pass it
+            # by a little and come back), and always on a stop (never through zero)
+            landing = (target - v) / dt
+            if _norm(landing - a) <= j_max * dt * (1.0 + 1e-9) or _norm(target) <= SMALL_SPEED:
+                out = target.copy()
+                accel = landing
         return out, accel
 
     def _emergency(

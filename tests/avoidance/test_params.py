@@ -8,12 +8,14 @@ from avoidance import (
     ImpedanceParams,
     Layer,
     ParameterError,
+    RobotImpedance,
     load_params,
     params_from_dict,
     preset,
     preset_names,
     resolve_params,
 )
+from avoidance.params import RANGES
 
 
 def test_the_papers_two_parameter_sets_are_presets():
@@ -50,13 +52,16 @@ def write(tmp_path, text: str):
     ("text", "expected"),
     [
         ("[[layers]]\nradius = 0.4\n[[layers]]\nradius = 0.6\n", "strictly decreasing"),
-        ("[[layers]]\nradius = 0.6\nstiffness = -1.0\n", "layers[0]: Layer.stiffness must be >= 0"),
+        (
+            "[[layers]]\nradius = 0.6\nstiffness = -1.0\n",
+            "layers[0]: Layer.stiffness[x] (N/m) must be a finite number >= 0",
+        ),
         ("[[layers]]\nradius = 0.6\nmass = [1.0, 2.0, 3.0]\n", "Layer.mass must have 2 elements"),
         ("[[layers]]\nstiffness = 1.0\n", "layers[0]: missing field 'radius'"),
         ("[[layers]]\nradius = 0.6\nspring = 1.0\n", "unknown field(s) ['spring']"),
         (
             "[robot]\ndamping = 0.0\n[[layers]]\nradius = 0.6\n",
-            "RobotImpedance.damping must be > 0",
+            "RobotImpedance.damping[x] (N s/m) must be a finite number >= 0.05",
         ),
         ("layers = []\n", "'layers' must be a non-empty array"),
         (
@@ -82,7 +87,62 @@ def test_a_missing_parameter_file_or_unknown_preset_is_reported():
 
 
 def test_layers_are_validated_on_construction():
-    with pytest.raises(ParameterError, match="radius must be a finite number > 0"):
+    with pytest.raises(ParameterError, match=r"radius \(m\) must be a finite number > 0"):
         Layer(radius=0.0)
     with pytest.raises(ParameterError, match="at least one Layer"):
         ImpedanceParams(layers=())
+
+
+# issue 10 §6: each of these silently switched avoidance off, crept into the obstacle or
+# crashed the integrator; they are refused when the file is read
+@pytest.mark.parametrize(
+    ("robot", "layer", "expected"),
+    [
+        ("mass = 1e9", "", "RobotImpedance.mass[x] (kg) must be a finite number >= 0 and <= 200"),
+        ("stiffness = 1e9", "", "RobotImpedance.stiffness[x] (N/m) must be a finite number"),
+        ("damping = 1e20", "", "RobotImpedance.damping[x] (N s/m) must be a finite number"),
+        ("damping = 1e200", "", "and <= 100, got 1e+200"),
+        ("damping = 1e-300", "", ">= 0.05 and <= 100, got 1e-300"),
+        ("", "mass = 1e9", "layers[0]: Layer.mass[x] (kg) must be a finite number >= 0"),
+        ("", "stiffness = 1e300", "layers[0]: Layer.stiffness[x] (N/m) must be a finite number"),
+        ("", "damping = 1e20", "layers[0]: Layer.damping[x] (N s/m) must be a finite number"),
+        ("", "stiffness = nan", "got nan"),
+        ("", "radius = 1e300", "Layer.radius (m) must be a finite number > 0 and <= 10"),
+    ],
+)
+def test_parameters_outside_their_physical_range_are_refused_at_load_time(
+    tmp_path, robot, layer, expected
+):
+    radius = "" if "radius" in layer else "radius = 0.6\n"
+    text = f"[robot]\n{robot}\n[[layers]]\n{radius}{layer}\n"
+    path = write(tmp_path, text)
+    with pytest.raises(ParameterError) as info:
+        load_params(path)
+    assert expected in str(info.value)
+    assert str(path) in str(info.value)
+
+
+def test_a_wall_too_stiff_for_its_damping_is_refused_with_the_rate_it_needs():
+    # K / (B + B_e) = 1e5 / 2 1/s would need a step of 5 microseconds: it used to creep in
+    with pytest.raises(ParameterError, match=r"layers\[0\] \(q = 0.4 m\): K / \(B \+ B_e\)"):
+        params_from_dict({"layers": [{"radius": 0.4, "stiffness": 1e5}]})
+    stiff_but_damped = params_from_dict(
+        {"layers": [{"radius": 0.4, "stiffness": 1e5, "damping": 100.0}]}
+    )
+    assert stiff_but_damped.layers[0].stiffness == (1e5, 1e5)
+
+
+def test_a_robot_inertia_that_would_take_minutes_to_respond_is_refused():
+    with pytest.raises(ParameterError, match=r"M_e / B_e = 200.0 / 2.0 = 100 s"):
+        RobotImpedance(mass=200.0, damping=2.0)
+    assert RobotImpedance(mass=5.0, damping=2.0).mass == (5.0, 5.0)
+
+
+def test_the_ranges_hold_the_papers_presets_and_name_their_units():
+    for name in preset_names():
+        params = preset(name)
+        for layer in params.layers:
+            for key in ("mass", "damping", "stiffness"):
+                r = RANGES[f"Layer.{key}"]
+                assert all(r.low <= v <= r.high for v in getattr(layer, key))
+    assert RANGES["Layer.stiffness"].unit == "N/m" and RANGES["RobotImpedance.damping"].low > 0
