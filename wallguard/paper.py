@@ -48,7 +48,9 @@ def claims(which: str, result: SimulationResult) -> list[Claim]:
     contact = Claim(
         "no contact with any obstacle",
         not s["collided"],
-        f"minimum clearance {s['min_clearance_m']:.3f} m",
+        "no obstacles"
+        if s["min_clearance_m"] is None
+        else f"minimum clearance {s['min_clearance_m']:.3f} m",
     )
     if which == "exp1":
         return [

@@ -75,7 +75,9 @@ class SensorSpec:
         if not at or ("/" in sensor_file and not sensor_file.endswith(".toml")):
             body, sensor_file = text, ""
         elif not sensor_file:
-            message = f"--sensor {text!r}: nothing after '@' (expected @SENSOR.toml or a preset name)"
+            message = (
+                f"--sensor {text!r}: nothing after '@' (expected @SENSOR.toml or a preset name)"
+            )
             raise SessionError(message)
         kind, _, argument = body.partition(":")
         kind = kind.strip().lower()
@@ -436,7 +438,7 @@ class ClosedLoopResult:
     Attributes:
         ticks: every tick of the loop.
         report: how the run ended.
-        summary: reached_goal, collided, min_clearance_m, time_to_goal_s, stop distance.
+        summary: the one summary schema of simulated runs (docs/simulation.md).
     """
 
     ticks: list[Tick]
@@ -444,44 +446,59 @@ class ClosedLoopResult:
     summary: dict[str, Any]
 
 
-def closed_loop_summary(scene: Scene, ticks: list[Tick], report: RunReport) -> dict[str, Any]:
-    """Goal, contact and clearance figures of a closed-loop run from its true poses."""
+def closed_loop_summary(
+    scene: Scene,
+    ticks: list[Tick],
+    report: RunReport,
+    *,
+    perception: str = "depth",
+    control_period: float | None = None,
+    speed_limit: float | None = None,
+) -> dict[str, Any]:
+    """The run's summary in the one schema of every simulated run (``wallguard.sim``,
+    docs/simulation.md) from its ticks: true poses, commanded velocities, forces."""
     import numpy as np
 
-    from datasets.geometry import Clearance
-
-    clearance = Clearance(scene)
-    poses = [t.true_pose if t.true_pose is not None else t.pose for t in ticks]
-    c = (
-        np.array([clearance.minimum(p[0], p[1], t.t) for p, t in zip(poses, ticks)])
-        if ticks
-        else np.zeros(0)
+    from wallguard.sim import (
+        goal_reached,
+        nominal_velocity,
+        run_details,
+        strict_json,
+        summarise,
+        trajectory_from_ticks,
     )
-    finite = c[np.isfinite(c)]
-    robot = scene.robot
-    reached = False
-    time_to_goal = None
-    if robot.mode == "goal" and robot.goal is not None:
-        for p, t in zip(poses, ticks):
-            if math.hypot(p[0] - robot.goal[0], p[1] - robot.goal[1]) <= robot.goal_tolerance:
-                reached = True
-                time_to_goal = t.t
-                break
-    speeds = np.array([t.speed for t in ticks]) if ticks else np.zeros(0)
-    nearest_ahead = None
-    if ticks and robot.mode == "constant":
-        nearest_ahead = float(finite[-1]) if finite.size else None
-    return {
-        "scene": scene.name,
-        "frames": len(ticks),
-        "reached_goal": reached,
-        "time_to_goal_s": time_to_goal,
-        "collided": bool(finite.size and finite.min() < 0.0),
-        "min_clearance_m": float(finite.min()) if finite.size else math.inf,
-        "final_clearance_m": nearest_ahead,
-        "final_speed_mps": float(speeds[-1]) if speeds.size else 0.0,
-        "end": report.reason,
-    }
+
+    r = scene.robot
+    start = np.array([r.x, r.y])
+    details = run_details(
+        scene,
+        ticks,
+        robot="diffdrive",
+        perception=perception,
+        control_period=control_period if control_period is not None else scene.dt,
+        substep=0.0,
+        limit=speed_limit if speed_limit is not None else r.max_speed,
+        requested=nominal_velocity(scene, start),
+        end=report.reason,
+    )
+    if not ticks:
+        return strict_json(
+            {
+                "scene": scene.name,
+                "reached_goal": False,
+                "collided": False,
+                "min_clearance_m": None,
+                "time_to_goal_s": None,
+                **details,
+            }
+        )
+    velocities = np.array([t.velocity for t in ticks], dtype=np.float64).reshape(-1, 2)
+    trajectory = trajectory_from_ticks(scene, ticks, velocities)
+    reached, time_to_goal = goal_reached(scene, trajectory)
+    summary = summarise(trajectory, scene, reached, time_to_goal)
+    summary.update(details)
+    summary.pop("model_substep_s")
+    return strict_json(summary)  # type: ignore[no-any-return]
 
 
 def simulate_perceived(
@@ -522,10 +539,21 @@ def simulate_perceived(
     )
     ticks: list[Tick] = []
     with Session(
-        SensorSpec("synthetic", scene.name or "scene"), RobotBackendSpec("sim"), options, scene=scene
+        SensorSpec("synthetic", scene.name or "scene"),
+        RobotBackendSpec("sim"),
+        options,
+        scene=scene,
     ) as session:
         report = session.run(scene.duration if duration is None else duration, on_tick=ticks.append)
-    return ClosedLoopResult(ticks, report, closed_loop_summary(scene, ticks, report))
+    summary = closed_loop_summary(
+        scene,
+        ticks,
+        report,
+        perception=perception,
+        control_period=1.0 / rate,
+        speed_limit=options.loop.speed_limit,
+    )
+    return ClosedLoopResult(ticks, report, summary)
 
 
 __all__ = [
