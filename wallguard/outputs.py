@@ -11,10 +11,16 @@ Layout of ``OUT/`` while a run is in progress::
                                    sizes at that point (written atomically)
     OUT/.partial/rerun-K.rrd       the rerun recording of session K (with --rerun)
 
-On completion ``summary.json`` is written into ``.partial``, the three files are renamed
-into ``OUT/``, ``summary.json`` last (its presence means "complete", and it says so:
-``"complete": true``), and ``.partial`` is removed. ``--resume`` truncates the three files
-to the checkpoint's sizes, restores the loop's state and skips the frames already done.
+On completion ``summary.json`` is written into ``.partial`` (its presence in ``OUT``
+means "complete", and it says so: ``"complete": true``), and the whole folder is replaced
+at once: the new ``OUT`` is assembled beside it as ``.OUT.new/`` (hard links to the
+finished files, and to whatever else ``OUT`` held besides an earlier run's files), then
+swapped with ``OUT`` in one atomic exchange of the two names (Linux ``renameat2``
+``RENAME_EXCHANGE``; elsewhere two renames, ``OUT`` -> ``.OUT.old`` and ``.OUT.new`` ->
+``OUT``), and the old folder removed. A reader sees the old run or the new one, never a
+mix. A swap killed half-way is finished (or its leftovers removed) the next time ``OUT``
+is opened (:func:`recover_swap`). ``--resume`` truncates the three files to the
+checkpoint's sizes, restores the loop's state and skips the frames already done.
 
 File formats (SI units; frames: ``world`` is the odometry frame, ``base`` the robot's):
 
@@ -192,6 +198,7 @@ class RunOutputs:
         self.n_layers = n_layers
         self.checkpoint: Checkpoint | None = None
         self.origin: float | None = None
+        recover_swap(self.out)
         if self.out.exists() and not self.out.is_dir():
             message = f"--out {str(self.out)!r} exists and is not a directory"
             raise OutputError(message)
@@ -358,13 +365,119 @@ class RunOutputs:
         write_atomic(
             self.partial / SUMMARY, (json.dumps(summary, indent=2, allow_nan=True) + "\n").encode()
         )
-        paths: dict[str, Path] = {}
-        for name in (*FILES, SUMMARY):
-            target = self.out / name
-            (self.partial / name).replace(target)
-            paths[name] = target
-        shutil.rmtree(self.partial)
-        return paths
+        staged = stage_folder(self.out, [self.partial / name for name in (*FILES, SUMMARY)])
+        swap_folders(staged, self.out)
+        return {name: self.out / name for name in (*FILES, SUMMARY)}
+
+
+# -- replacing an output folder at once ---------------------------------------------------
+
+
+def staged_path(out: Path) -> Path:
+    """Where the new ``out`` is assembled: ``.NAME.new`` beside it."""
+    return out.parent / f".{out.name}.new"
+
+
+def retired_path(out: Path) -> Path:
+    """Where the old ``out`` goes in a two-rename swap: ``.NAME.old`` beside it."""
+    return out.parent / f".{out.name}.old"
+
+
+def stage_folder(out: Path, files: list[Path]) -> Path:
+    """Assemble the new ``out`` beside it (:func:`staged_path`): hard links to ``files``
+    and to every entry of ``out`` that is neither an earlier run's file nor ``.partial``
+    (folders linked file by file). Nothing in ``out`` changes."""
+    staged = staged_path(out)
+    if staged.exists():
+        shutil.rmtree(staged)
+    staged.mkdir()
+    replaced = {PARTIAL, *FILES, SUMMARY}
+    for entry in sorted(out.iterdir()):
+        if entry.name in replaced:
+            continue
+        target = staged / entry.name
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.copytree(entry, target, symlinks=True, copy_function=os.link)
+        else:
+            os.link(entry, target, follow_symlinks=False)
+    for file in files:
+        os.link(file, staged / file.name)
+    _fsync_dir(staged)
+    return staged
+
+
+def swap_folders(staged: Path, out: Path) -> None:
+    """Put the assembled folder ``staged`` in place of ``out`` and remove the old one:
+    one atomic exchange of the two names where the system has it, else ``out`` ->
+    :func:`retired_path` and ``staged`` -> ``out`` (in between, ``out`` is absent, never
+    mixed; :func:`recover_swap` completes it)."""
+    if exchange_paths(staged, out):
+        shutil.rmtree(staged)  # it is the old folder now
+    else:
+        retired = retired_path(out)
+        if retired.exists():
+            shutil.rmtree(retired)
+        out.rename(retired)
+        staged.rename(out)
+        shutil.rmtree(retired)
+    _fsync_dir(out.parent)
+
+
+def recover_swap(out: Path) -> None:
+    """Finish a folder swap killed between its two renames (``out`` absent, the new
+    folder complete beside it), and remove what a killed swap left beside ``out``."""
+    staged, retired = staged_path(out), retired_path(out)
+    if not out.exists() and staged.is_dir() and retired.is_dir():
+        staged.rename(out)
+    for leftover in (staged, retired):
+        if leftover.exists():
+            shutil.rmtree(leftover)
+
+
+_RENAME_EXCHANGE = 2
+_AT_FDCWD = -100
+
+
+def exchange_paths(a: Path, b: Path) -> bool:
+    """Exchange two existing paths in one atomic step (Linux ``renameat2`` with
+    ``RENAME_EXCHANGE``); False where the system or file system cannot."""
+    import ctypes
+    import errno
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return False
+    libc = ctypes.CDLL(None, use_errno=True)
+    renameat2 = getattr(libc, "renameat2", None)
+    if renameat2 is None:
+        return False
+    renameat2.argtypes = [
+        ctypes.c_int,
+        ctypes.c_char_p,
+        ctypes.c_int,
+        ctypes.c_char_p,
+        ctypes.c_uint,
+    ]
+    result = renameat2(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE)
+    if result == 0:
+        return True
+    code = ctypes.get_errno()
+    if code in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP, errno.EOPNOTSUPP):
+        return False
+    raise OSError(code, f"cannot exchange {a} and {b}: {os.strerror(code)}")
+
+
+def _fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 def merge_rerun_parts(parts: list[Path], target: Path, recording_id: str | None) -> None:
@@ -468,9 +581,15 @@ __all__ = [
     "RunOutputs",
     "command_columns",
     "command_row",
+    "exchange_paths",
     "merge_rerun_parts",
     "obstacle_record",
     "read_csv",
     "read_obstacles",
+    "recover_swap",
+    "retired_path",
+    "stage_folder",
+    "staged_path",
     "summarise_files",
+    "swap_folders",
 ]

@@ -248,3 +248,101 @@ def test_a_corrupt_checkpoint_is_reported_naming_the_file(corridor, tmp_path, mo
 def test_a_missing_source_is_a_clear_error(tmp_path, capsys):
     assert main(["process", str(tmp_path / "nowhere"), "--out", str(tmp_path / "out")]) == 2
     assert "nowhere" in capsys.readouterr().err
+
+
+def test_decoding_ahead_in_threads_gives_byte_for_byte_the_same_outputs(corridor, tmp_path):
+    from datasets.tum import TumSequence
+    from wallguard.cli import build_parser
+    from wallguard.commands.process import process
+
+    sequence, runs, _ = corridor
+    made = {}
+    for threads in (0, 3):
+        out = tmp_path / f"decode-{threads}"
+        argv = ["process", str(sequence), "--out", str(out), "--params", "paper-exp1"]
+        args = build_parser().parse_args(argv)
+        summary, _ = process(args, TumSequence(sequence, decode_threads=threads))
+        assert summary["frames"] == FRAMES
+        made[threads] = out
+    for name in ("obstacles.jsonl", "commands.csv"):
+        assert (made[0] / name).read_bytes() == (made[3] / name).read_bytes(), name
+        # and the same as the command's own run, with the reader's default threads
+        assert (made[3] / name).read_bytes() == (runs["pipeline"] / name).read_bytes(), name
+
+
+def _snapshot(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.is_file()}
+
+
+def test_overwrite_killed_before_the_swap_leaves_the_old_run_whole_and_the_next_run_replaces_it(
+    corridor, tmp_path, monkeypatch
+):
+    import shutil
+
+    sequence, runs, _ = corridor
+    target = tmp_path / "out"
+    shutil.copytree(runs["truth"], target)
+    (target / "notes.txt").write_text("the operator's notes\n")
+    old = _snapshot(target)
+    argv = ["process", str(sequence), "--out", str(target), "--perception", "truth"]
+    argv += ["--params", "paper-exp2", "--overwrite"]  # the first run had paper-exp1
+
+    def killed(staged, out):
+        raise KeyboardInterrupt  # the process dies with the new folder staged beside
+
+    monkeypatch.setattr(out_files, "swap_folders", killed)
+    assert main(argv) == 130
+    monkeypatch.undo()
+    # a reader still sees the old run, every file of it, and nothing of the new one
+    assert {k: v for k, v in _snapshot(target).items()} == old
+    assert out_files.staged_path(target).is_dir()
+    assert main(argv) == 0
+    new = _snapshot(target)
+    assert set(new) == set(old)
+    assert new["notes.txt"] == old["notes.txt"]  # what else the folder held is kept
+    assert new["commands.csv"] != old["commands.csv"]  # paper-exp2 now, exp1 before
+    assert json.loads(new["summary.json"])["params"] == "paper-exp2"
+    assert not out_files.staged_path(target).exists()
+    assert not (target / out_files.PARTIAL).exists()
+
+
+@pytest.mark.parametrize("how", ["exchange", "two renames", "killed between the renames"])
+def test_a_folder_swap_shows_the_old_or_the_new_folder_and_a_half_done_one_is_finished(
+    tmp_path, monkeypatch, how
+):
+    out = tmp_path / "run"
+    out.mkdir()
+    for name in (*out_files.FILES, out_files.SUMMARY):
+        (out / name).write_text(f"old {name}\n")
+    (out / "extra").mkdir()
+    (out / "extra" / "plot.png").write_bytes(b"png")
+    partial = out / out_files.PARTIAL
+    partial.mkdir()
+    for name in (*out_files.FILES, out_files.SUMMARY):
+        (partial / name).write_text(f"new {name}\n")
+    if how != "exchange":
+        monkeypatch.setattr(out_files, "exchange_paths", lambda a, b: False)
+    staged = out_files.stage_folder(out, [partial / n for n in (*out_files.FILES, "summary.json")])
+    assert (out / "summary.json").read_text() == "old summary.json\n"  # untouched so far
+    if how == "killed between the renames":
+        out.rename(out_files.retired_path(out))  # where a kill leaves the fallback
+        out_files.recover_swap(out)  # what the next run does first
+    else:
+        out_files.swap_folders(staged, out)
+    for name in (*out_files.FILES, out_files.SUMMARY):
+        assert (out / name).read_text() == f"new {name}\n"
+    assert (out / "extra" / "plot.png").read_bytes() == b"png"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # nothing left beside
+    assert not (out / out_files.PARTIAL).exists()
+
+
+def test_the_atomic_exchange_is_available_here_or_the_two_renames_are_used(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir()
+    b.mkdir()
+    (a / "x").write_text("a")
+    (b / "x").write_text("b")
+    if out_files.exchange_paths(a, b):
+        assert (a / "x").read_text() == "b" and (b / "x").read_text() == "a"
+    else:  # the system has no renameat2: nothing moved
+        assert (a / "x").read_text() == "a" and (b / "x").read_text() == "b"

@@ -507,3 +507,24 @@ def test_a_damaged_bag_is_an_error_naming_it_or_with_skip_bad_its_rest_is_one_sk
     (skip,) = source.skipped
     assert f"message {len(frames)} (of 24 on /scan)" in skip.where
     assert f"the remaining {24 - len(frames)} messages are skipped" in skip.reason
+
+
+def test_process_of_a_damaged_bag_exits_2_naming_it_or_with_skip_bad_processes_what_reads(
+    tmp_path, capsys
+):
+    import json
+
+    from wallguard.cli import main
+
+    path = tmp_path / "damaged.bag"
+    damage_bag(path, write_scan_bag(path))
+    argv = ["process", str(path), "--out", str(tmp_path / "out")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "damaged.bag" in err and "damaged after" in err and "Traceback" not in err
+    assert main([*argv, "--skip-bad", "--overwrite"]) == 0
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["complete"] is True
+    assert summary["skipped_frames"] == 1
+    assert 0 < summary["frames"] < 24
+    assert "messages are skipped" in summary["skipped"][0]

@@ -19,9 +19,13 @@ import json
 import sys
 import time
 import uuid
+from collections.abc import Iterator
+from dataclasses import dataclass
 from itertools import islice
 from pathlib import Path
 from typing import Any
+
+from interfaces.validation import check_integer
 
 #: Write a checkpoint at least this often (frames) ...
 CHECKPOINT_FRAMES = 100
@@ -176,27 +180,84 @@ def _identity(args: argparse.Namespace, params: Any, recording_id: str) -> dict[
     }
 
 
+@dataclass
+class Prepared:
+    """What a run needs once its options are checked: the model, its output folder, the
+    open recording and its first frame (see :func:`prepare`)."""
+
+    params: Any
+    recording_id: str
+    outputs: Any
+    perception_params: Any
+    reader: Any
+    first: Any
+    rest: Iterator[Any]
+    source_name: str
+
+
+@dataclass
+class Wired:
+    """The loop of a run and what it was built from (see :func:`wire_loop`)."""
+
+    loop: Any
+    robot: Any
+    nominal: str
+    has_poses: bool
+    logger: Any = None
+    recording: Any = None
+
+
 def run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
+    summary, paths = process(args)
+    print(
+        json.dumps({k: v for k, v in summary.items() if k != "latency_ms"}, indent=2, default=str)
+    )
+    shown = ", ".join(str(p) for p in paths.values())
+    print(f"wrote {shown}" + (f" and {args.rerun}" if args.rerun else ""), file=sys.stderr)
+    return 0
 
-    from wallguard import rerun_log
-    from wallguard.commands.sim import resolve_model
-    from wallguard.outputs import PARTIAL, OutputError, RunOutputs, summarise_files
-    from wallguard.runtime.loop import Loop, LoopParams
-    from wallguard.runtime.operators import operator_from_spec
-    from wallguard.runtime.perceivers import MultiSensorPerceiver, PipelinePerceiver, TruthPerceiver
-    from wallguard.runtime.robot_backends import RecordedRobot, RecordedVelocityOperator
 
-    if args.limit is not None and args.limit <= 0:
-        message = f"--limit must be a positive number of frames, got {args.limit!r}"
-        raise OutputError(message)
-    if args.checkpoint_every <= 0:
-        message = (
-            f"--checkpoint-every must be a positive number of frames, got {args.checkpoint_every!r}"
+def process(args: argparse.Namespace, reader: Any = None) -> tuple[dict[str, Any], dict[str, Path]]:
+    """The whole run: check the options, open the output folder and the recording (or
+    use ``reader``), wire the loop, drive every frame through it with checkpoints, and
+    publish the files; returns the summary and the files' paths."""
+    check_options(args)
+    prepared = prepare(args, reader)
+    started = time.perf_counter()
+    wired: Wired | None = None
+    try:
+        wired = wire_loop(args, prepared)
+        done = drive(args, prepared, wired)
+        summary = finish_run(args, prepared, wired, done, time.perf_counter() - started)
+        paths = prepared.outputs.finish(
+            summary, rerun_target=args.rerun, recording_id=prepared.recording_id
         )
-        raise OutputError(message)
-    params = resolve_model(args, "paper-exp2")
-    # a resumed run keeps its rerun recording id, so the parts merge into one recording
+        wired.logger = None
+    except BaseException:
+        # leave .partial as it is (the last checkpoint stays valid) and close what is open
+        if wired is not None and wired.logger is not None:
+            wired.logger.flush()
+        prepared.outputs.close()
+        raise
+    finally:
+        prepared.reader.close()
+    return summary, paths
+
+
+def check_options(args: argparse.Namespace) -> None:
+    """Refuse option values the run cannot use, before anything is opened."""
+    from wallguard.outputs import OutputError
+
+    if args.limit is not None:
+        check_integer("--limit (frames)", args.limit, low=1, error=OutputError)
+    check_integer("--checkpoint-every (frames)", args.checkpoint_every, low=1, error=OutputError)
+
+
+def recording_id_for(args: argparse.Namespace) -> str:
+    """A new rerun recording id, or the interrupted run's (a resumed run keeps its id,
+    so the parts merge into one recording)."""
+    from wallguard.outputs import PARTIAL
+
     recording_id = str(uuid.uuid4())
     run_file = args.out / PARTIAL / "run.json"
     if args.resume and run_file.exists():
@@ -206,6 +267,17 @@ def run(args: argparse.Namespace) -> int:
             )
         except (json.JSONDecodeError, UnicodeDecodeError):
             pass  # RunOutputs reports the broken file
+    return recording_id
+
+
+def prepare(args: argparse.Namespace, reader: Any = None) -> Prepared:
+    """The model, the output folder (new, resumed or to be replaced), the perception
+    parameters, and the recording with its first frame."""
+    from wallguard.commands.sim import resolve_model
+    from wallguard.outputs import OutputError, RunOutputs
+
+    params = resolve_model(args, "paper-exp2")
+    recording_id = recording_id_for(args)
     outputs = RunOutputs(
         args.out,
         _identity(args, params, recording_id),
@@ -219,122 +291,164 @@ def run(args: argparse.Namespace) -> int:
 
         perception_params = PerceptionParams.load(args.perception_params)
     source_name = " ".join(args.source)
-    reader = open_recording(args)
-    recording = None
-    logger = None
-    started = time.perf_counter()
-    done = outputs.frames_done
+    reader = open_recording(args) if reader is None else reader
     try:
-        robot = RecordedRobot()
-        frames = iter(reader)
+        rest = iter(reader)
         # the first frame tells whether the recording carries poses (for --nominal
         # recorded), and carries the sensor description (an image reader guesses it)
-        first = next(frames, None)
+        first = next(rest, None)
         if first is None:
             message = f"{source_name}: no frames to process"
             raise OutputError(message)
-        sensor = first.sensor
-        has_poses = robot.observe(first)
-        nominal = args.nominal or ("recorded" if has_poses else "forward:0.2")
-        if nominal == "recorded":
-            if not has_poses:
-                message = f"--nominal recorded: {source_name} carries no robot or camera poses"
-                raise OutputError(message)
-            operator: Any = RecordedVelocityOperator(robot)
-        else:
-            operator = operator_from_spec(nominal)
-        perceiver: Any
-        if args.perception == "truth":
-            perceiver = TruthPerceiver()
-        elif len(getattr(reader, "sensors", {})) > 1:
-            perceiver = MultiSensorPerceiver(perception_params)  # e.g. front and rear scanners
-        else:
-            perceiver = PipelinePerceiver.for_sensor(sensor, perception_params)
-
-        settings = LoopParams(speed_limit=args.speed_limit)
-        loop = Loop(perceiver, params, operator, robot, settings=settings, sinks=[outputs])
-        if args.rerun is not None:
-            recording = rerun_log.to_file(outputs.rerun_part(), recording_id)
-            logger = rerun_log.RerunLogger(
-                recording, params, settings=rerun_log.RerunSettings(depth_every=args.rerun_every)
-            )
-            loop.sinks.append(logger)
-        state = outputs.loop_state()
-        if state is not None:
-            loop.restore(state["loop"])
-            if logger is not None and state.get("trajectory") is not None:
-                logger.restore_trajectory(state["trajectory"])
-        robot = loop.robot  # type: ignore[assignment]  # the restored RecordedRobot
-        remaining = None
-        try:
-            total = len(reader)
-        except TypeError:
-            total = None
-        if args.limit is not None:
-            total = min(total, args.limit) if total is not None else args.limit
-        if total is not None:
-            remaining = max(0, total - done)
-        stream: Any = _chain_first(first, frames)
-        if done:
-            stream = islice(stream, done, None)  # frames written by earlier sessions
-        if remaining is not None:
-            stream = islice(stream, remaining)
-        last_checkpoint = time.perf_counter()
-        since = 0
-        with tqdm(
-            total=total,
-            initial=done,
-            unit=" frames",
-            dynamic_ncols=True,
-            disable=None,
-            file=sys.stderr,
-        ) as bar:
-            for frame in stream:
-                robot.observe(frame)
-                loop.tick(frame)
-                done += 1
-                since += 1
-                bar.update(1)
-                now = time.perf_counter()
-                if since >= args.checkpoint_every or now - last_checkpoint >= CHECKPOINT_SECONDS:
-                    outputs.save_checkpoint(done, _checkpoint(loop, logger), rerun=recording)
-                    last_checkpoint = now
-                    since = 0
-        outputs.save_checkpoint(done, _checkpoint(loop, logger), rerun=recording)
-        if logger is not None:
-            logger.close()
-            logger = None
-        outputs.close()
-        skipped = getattr(reader, "skipped", [])
-        summary: dict[str, Any] = {
-            "source": source_name,
-            "reader": getattr(reader, "kind", type(reader).__name__),
-            "sensor": ", ".join(getattr(reader, "sensors", {})) or sensor.name or sensor.kind,
-            "params": params.name,
-            "perception": args.perception,
-            "nominal": nominal,
-            "robot_poses": "recorded" if has_poses else "fixed at the origin",
-            "sessions": outputs.sessions,
-            "skipped_frames": len(skipped),
-            "skipped": [str(s) for s in skipped[:20]],
-            "wall_time_s": time.perf_counter() - started,
-        }
-        summary.update(summarise_files(outputs.partial, len(params.layers)))
-        paths = outputs.finish(summary, rerun_target=args.rerun, recording_id=recording_id)
     except BaseException:
-        # leave .partial as it is (the last checkpoint stays valid) and close what is open
-        if logger is not None:
-            logger.flush()
         outputs.close()
-        raise
-    finally:
         reader.close()
-    print(
-        json.dumps({k: v for k, v in summary.items() if k != "latency_ms"}, indent=2, default=str)
+        raise
+    return Prepared(
+        params, recording_id, outputs, perception_params, reader, first, rest, source_name
     )
-    shown = ", ".join(str(p) for p in paths.values())
-    print(f"wrote {shown}" + (f" and {args.rerun}" if args.rerun else ""), file=sys.stderr)
-    return 0
+
+
+def choose_operator(
+    args: argparse.Namespace, robot: Any, has_poses: bool, source: str
+) -> tuple[str, Any]:
+    """``--nominal`` (default: the recording's own motion where it has poses) and its
+    operator."""
+    from wallguard.outputs import OutputError
+    from wallguard.runtime.operators import operator_from_spec
+    from wallguard.runtime.robot_backends import RecordedVelocityOperator
+
+    nominal = args.nominal or ("recorded" if has_poses else "forward:0.2")
+    if nominal != "recorded":
+        return nominal, operator_from_spec(nominal)
+    if not has_poses:
+        message = f"--nominal recorded: {source} carries no robot or camera poses"
+        raise OutputError(message)
+    return nominal, RecordedVelocityOperator(robot)
+
+
+def choose_perceiver(args: argparse.Namespace, reader: Any, sensor: Any, params: Any) -> Any:
+    """``--perception``: the ground truth, one pipeline, or one per sensor merged."""
+    from wallguard.runtime.perceivers import MultiSensorPerceiver, PipelinePerceiver, TruthPerceiver
+
+    if args.perception == "truth":
+        return TruthPerceiver()
+    if len(getattr(reader, "sensors", {})) > 1:
+        return MultiSensorPerceiver(params)  # e.g. front and rear scanners
+    return PipelinePerceiver.for_sensor(sensor, params)
+
+
+def wire_loop(args: argparse.Namespace, prepared: Prepared) -> Wired:
+    """The loop (perception -> model -> the recorded robot), writing into the output
+    files and, with ``--rerun``, a recording; restored from the checkpoint on
+    ``--resume``."""
+    from wallguard import rerun_log
+    from wallguard.runtime.loop import Loop, LoopParams
+    from wallguard.runtime.robot_backends import RecordedRobot
+
+    robot = RecordedRobot()
+    has_poses = robot.observe(prepared.first)
+    nominal, operator = choose_operator(args, robot, has_poses, prepared.source_name)
+    perceiver = choose_perceiver(
+        args, prepared.reader, prepared.first.sensor, prepared.perception_params
+    )
+    outputs = prepared.outputs
+    settings = LoopParams(speed_limit=args.speed_limit)
+    loop = Loop(perceiver, prepared.params, operator, robot, settings=settings, sinks=[outputs])
+    wired = Wired(loop, robot, nominal, has_poses)
+    if args.rerun is not None:
+        wired.recording = rerun_log.to_file(outputs.rerun_part(), prepared.recording_id)
+        wired.logger = rerun_log.RerunLogger(
+            wired.recording,
+            prepared.params,
+            settings=rerun_log.RerunSettings(depth_every=args.rerun_every),
+        )
+        loop.sinks.append(wired.logger)
+    state = outputs.loop_state()
+    if state is not None:
+        loop.restore(state["loop"])
+        if wired.logger is not None and state.get("trajectory") is not None:
+            wired.logger.restore_trajectory(state["trajectory"])
+    wired.robot = loop.robot  # the restored RecordedRobot
+    return wired
+
+
+def frames_to_do(
+    args: argparse.Namespace, prepared: Prepared, done: int
+) -> tuple[Iterator[Any], int | None]:
+    """The frames still to process (after the ``done`` ones of earlier sessions, at most
+    ``--limit`` in all) and the run's total where known."""
+    try:
+        total: int | None = len(prepared.reader)
+    except TypeError:
+        total = None
+    if args.limit is not None:
+        total = min(total, args.limit) if total is not None else args.limit
+    stream: Iterator[Any] = _chain_first(prepared.first, prepared.rest)
+    if done:
+        stream = islice(stream, done, None)  # frames written by earlier sessions
+    if total is not None:
+        stream = islice(stream, max(0, total - done))
+    return stream, total
+
+
+def drive(args: argparse.Namespace, prepared: Prepared, wired: Wired) -> int:
+    """Every remaining frame through the loop, a checkpoint every ``--checkpoint-every``
+    frames or :data:`CHECKPOINT_SECONDS`, and one at the end; returns the frames done."""
+    from tqdm import tqdm
+
+    outputs = prepared.outputs
+    done = outputs.frames_done
+    stream, total = frames_to_do(args, prepared, done)
+    last_checkpoint = time.perf_counter()
+    since = 0
+    with tqdm(
+        total=total, initial=done, unit=" frames", dynamic_ncols=True, disable=None, file=sys.stderr
+    ) as bar:
+        for frame in stream:
+            wired.robot.observe(frame)
+            wired.loop.tick(frame)
+            done += 1
+            since += 1
+            bar.update(1)
+            now = time.perf_counter()
+            if since >= args.checkpoint_every or now - last_checkpoint >= CHECKPOINT_SECONDS:
+                outputs.save_checkpoint(done, _checkpoint(wired), rerun=wired.recording)
+                last_checkpoint = now
+                since = 0
+    outputs.save_checkpoint(done, _checkpoint(wired), rerun=wired.recording)
+    return done
+
+
+def finish_run(
+    args: argparse.Namespace, prepared: Prepared, wired: Wired, done: int, wall_time: float
+) -> dict[str, Any]:
+    """Close the recording and the files; the run's summary (without ``complete``)."""
+    from wallguard.outputs import summarise_files
+
+    if wired.logger is not None:
+        wired.logger.close()
+        wired.logger = None
+    outputs = prepared.outputs
+    outputs.close()
+    reader = prepared.reader
+    sensor = prepared.first.sensor
+    skipped = getattr(reader, "skipped", [])
+    summary: dict[str, Any] = {
+        "source": prepared.source_name,
+        "reader": getattr(reader, "kind", type(reader).__name__),
+        "sensor": ", ".join(getattr(reader, "sensors", {})) or sensor.name or sensor.kind,
+        "params": prepared.params.name,
+        "perception": args.perception,
+        "nominal": wired.nominal,
+        "robot_poses": "recorded" if wired.has_poses else "fixed at the origin",
+        "sessions": outputs.sessions,
+        "skipped_frames": len(skipped),
+        "skipped": [str(s) for s in skipped[:20]],
+        "wall_time_s": wall_time,
+    }
+    summary.update(summarise_files(outputs.partial, len(prepared.params.layers)))
+    return summary
 
 
 def _chain_first(first: Any, rest: Any) -> Any:
@@ -342,8 +456,8 @@ def _chain_first(first: Any, rest: Any) -> Any:
     yield from rest
 
 
-def _checkpoint(loop: Any, logger: Any) -> dict[str, Any]:
+def _checkpoint(wired: Wired) -> dict[str, Any]:
     return {
-        "loop": loop.checkpoint(),
-        "trajectory": logger.trajectory_state() if logger is not None else None,
+        "loop": wired.loop.checkpoint(),
+        "trajectory": wired.logger.trajectory_state() if wired.logger is not None else None,
     }
