@@ -95,6 +95,9 @@ def run(args: argparse.Namespace) -> int:
         message = f"--controllers: two controllers have the same label: {labels}"
         raise ValidationError(message)
     scenarios = suite.scenarios(args.split, out)
+    skipped = suite.skipped_families()
+    if skipped:
+        print(f"wallguard eval: left out {skipped}: scenes here have no drop-offs", file=sys.stderr)
     if args.families:
         wanted = set(_names(args.families))
         unknown = wanted - {s.family for s in scenarios}

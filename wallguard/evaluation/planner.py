@@ -2,9 +2,11 @@
 
 The `path` operator follows such a path, as a sensible user would, and BARN's optimal
 time uses its length. The grid marks a cell occupied when its centre lies closer than
-``inflation`` (the footprint radius plus a margin) to a static obstacle; the search is
-Dijkstra on the 8-connected free cells (``scipy.sparse.csgraph.dijkstra``), and the cell
-path is shortened by line-of-sight shortcuts over free cells.
+the footprint radius plus ``margin`` to a static obstacle; the search is Dijkstra on the
+8-connected free cells (``scipy.sparse.csgraph.dijkstra``). Like a costmap's inflation
+layer, a step costs more near obstacles (up to ``1 + inflation_weight`` times its length
+within ``inflation`` metres of the occupied cells), so the path keeps to the middle of a
+door or corridor where there is room instead of grazing the jamb.
 """
 
 from __future__ import annotations
@@ -31,16 +33,22 @@ class GridSpec:
         resolution: cell side, metres.
         margin: clearance kept beyond the footprint radius, metres.
         border: free space added around the scene's extent, metres.
+        inflation: distance beyond the occupied cells over which steps cost more, metres.
+        inflation_weight: the extra cost factor right at the occupied cells.
     """
 
     resolution: float = 0.05
     margin: float = 0.05
     border: float = 1.0
+    inflation: float = 0.5
+    inflation_weight: float = 4.0
 
     def __post_init__(self) -> None:
         check_number("GridSpec.resolution", self.resolution, low=0.005, high=1.0)
         check_number("GridSpec.margin", self.margin, low=0.0, high=2.0)
         check_number("GridSpec.border", self.border, low=0.0, high=20.0)
+        check_number("GridSpec.inflation", self.inflation, low=0.0, low_open=True, high=10.0)
+        check_number("GridSpec.inflation_weight", self.inflation_weight, low=0.0, high=100.0)
 
 
 def static_distance(scene: Scene, points: FloatArray) -> FloatArray:
@@ -129,7 +137,9 @@ def plan_path(
     ys = lo[1] + res * np.arange(ny)
     gx, gy = np.meshgrid(xs, ys, indexing="ij")
     centres = np.stack([gx.ravel(), gy.ravel()], 1)
-    free = (static_distance(scene, centres) >= radius + spec.margin).reshape(nx, ny)
+    beyond = (static_distance(scene, centres) - radius - spec.margin).reshape(nx, ny)
+    free = beyond >= 0.0
+    cost = 1.0 + spec.inflation_weight * np.clip(1.0 - beyond / spec.inflation, 0.0, 1.0)
 
     def cell(p: FloatArray) -> tuple[int, int]:
         i = int(np.clip(round((p[0] - lo[0]) / res), 0, nx - 1))
@@ -153,7 +163,8 @@ def plan_path(
             ok &= free[a_i + di, a_j] & free[a_i, a_j + dj]
         rows.append(index[a_i[ok], a_j[ok]])
         cols.append(index[b_i[ok], b_j[ok]])
-        weights.append(np.full(int(ok.sum()), res * math.hypot(di, dj)))
+        step = res * math.hypot(di, dj)
+        weights.append(step * 0.5 * (cost[a_i[ok], a_j[ok]] + cost[b_i[ok], b_j[ok]]))
     n = len(fi)
     graph = csr_matrix(
         (np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
@@ -167,34 +178,10 @@ def plan_path(
         chain.append(int(pred[chain[-1]]))
     chain.reverse()
     cells = np.stack([fi[chain], fj[chain]], 1)
-    keep = _shortcut(cells, free)
-    points = lo + res * cells[keep].astype(np.float64)
+    points = lo + res * cells.astype(np.float64)
     points[0], points[-1] = s, g
     length = float(np.hypot(*np.diff(points, axis=0).T).sum()) if len(points) > 1 else 0.0
     return PlannedPath(waypoints=points, length=length)
-
-
-def _visible(
-    a: npt.NDArray[np.int64], b: npt.NDArray[np.int64], free: npt.NDArray[np.bool_]
-) -> bool:
-    steps = int(max(abs(b[0] - a[0]), abs(b[1] - a[1]))) * 2 + 1
-    ii = np.rint(np.linspace(a[0], b[0], steps)).astype(np.int64)
-    jj = np.rint(np.linspace(a[1], b[1], steps)).astype(np.int64)
-    return bool(free[ii, jj].all())
-
-
-def _shortcut(cells: npt.NDArray[np.int64], free: npt.NDArray[np.bool_]) -> list[int]:
-    """Indices of the cells kept: from each kept cell, the farthest one in line of sight."""
-    keep = [0]
-    i = 0
-    last = len(cells) - 1
-    while i < last:
-        j = last
-        while j > i + 1 and not _visible(cells[i], cells[j], free):
-            j = max(i + 1, i + (j - i) // 2) if j - i > 8 else j - 1
-        keep.append(j)
-        i = j
-    return keep
 
 
 __all__ = ["GridSpec", "PlannedPath", "plan_path", "static_distance"]

@@ -46,7 +46,7 @@ import numpy as np
 import datasets
 from interfaces.errors import ValidationError
 from interfaces.validation import check_integer, check_number
-from wallguard.evaluation.families import KINDS, RobotDefaults, generate
+from wallguard.evaluation.families import KINDS, RobotDefaults, dropoffs_supported, generate
 
 Split = Literal["train", "test", "all"]
 #: The first test seed: train seeds count up from 0 and never reach it.
@@ -144,10 +144,19 @@ class Suite:
                 if split in ("all", part)
             ]
         out = []
-        for family in self.families:
+        for family in self.runnable_families():
             for part, seed in family.seeds(split):
                 out.append(self._materialise(family, part, seed, out_dir))
         return out
+
+    def runnable_families(self) -> list[Family]:
+        """The families this tree can generate (``dropoff`` needs ``Scene.dropoffs``)."""
+        return [f for f in self.families if f.kind != "dropoff" or dropoffs_supported()]
+
+    def skipped_families(self) -> list[str]:
+        """Names of the families left out because this tree cannot generate them."""
+        runnable = {f.name for f in self.runnable_families()}
+        return [f.name for f in self.families if f.name not in runnable]
 
     def _materialise(self, family: Family, split: str, seed: int, out_dir: Path) -> Scenario:
         import tomli_w
