@@ -27,10 +27,13 @@ import math
 import os
 import re
 import shutil
+import socket
 import tempfile
+import time
 from collections import deque
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator, Iterator
 from contextlib import closing
+from functools import partial
 from itertools import islice
 from pathlib import Path
 from types import TracebackType
@@ -40,7 +43,7 @@ import numpy as np
 import numpy.typing as npt
 
 from datasets.errors import DatasetError, RecordingError
-from datasets.reader import FrameSource
+from datasets.reader import FrameSource, log
 from datasets.truth import FrameTruth
 from interfaces.frames import DepthFrame, Frame, ScanFrame
 from interfaces.sensor import Intrinsics, SensorDescription, SensorFileError
@@ -177,6 +180,71 @@ def pose_matrix(values: npt.ArrayLike) -> npt.NDArray[np.float64]:
 # -- writer -----------------------------------------------------------------------------
 
 
+#: In a writer's temporary folder: who writes it (pid, host, start time), as JSON.
+OWNER_FILE = ".owner"
+#: A temporary folder without an owner file is stale once this old (seconds).
+STALE_AFTER_S = 3600.0
+
+
+def _owner_alive(folder: Path) -> bool | None:
+    """Whether the writer of a temporary folder still runs (None: unknown)."""
+    try:
+        owner = json.loads((folder / OWNER_FILE).read_text(encoding="utf-8"))
+        pid, host = int(owner["pid"]), str(owner["host"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    if host != socket.gethostname():
+        return None  # another machine's writer (a shared folder): cannot tell
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # someone else's live process
+    return True
+
+
+def remove_stale_partials(out: str | Path) -> list[Path]:
+    """Remove what killed writers of ``out`` left beside it; returns what was removed.
+
+    A temporary folder ``.NAME.XXXX.partial`` is stale when its writer (its owner file)
+    no longer runs on this machine, or, without an owner file, when it was last changed
+    more than :data:`STALE_AFTER_S` ago. A stale ``.NAME.XXXX.old`` (a writer killed
+    while replacing ``out``) goes back to ``out`` if ``out`` is missing, else is removed.
+    """
+    target = Path(out)
+    parent = target.parent
+    if not parent.is_dir():
+        return []
+    prefix = f".{target.name}."
+    removed: list[Path] = []
+    for entry in sorted(parent.iterdir()):
+        name = entry.name
+        if not name.startswith(prefix) or not entry.is_dir() or entry.is_symlink():
+            continue
+        middle = name[len(prefix) :]
+        if middle.endswith(".partial"):
+            alive = _owner_alive(entry)
+            if alive is None:
+                try:
+                    alive = time.time() - entry.stat().st_mtime < STALE_AFTER_S
+                except OSError:
+                    continue
+            if alive:
+                continue
+        elif middle.endswith(".old"):
+            if not target.exists():
+                entry.rename(target)
+                log.warning("restored %s from %s (a writer was killed replacing it)", target, entry)
+                continue
+        else:
+            continue
+        shutil.rmtree(entry, ignore_errors=True)
+        log.warning("removed %s, left by a writer of %s that was killed", entry, target)
+        removed.append(entry)
+    return removed
+
+
 class SequenceWriter:
     """Writes a sequence folder atomically.
 
@@ -184,7 +252,9 @@ class SequenceWriter:
     (``.NAME.XXXX.partial``), renamed to ``out`` only when the ``with`` block ends
     without an error; on an error the temporary folder is removed, so a half-written
     sequence never looks complete. An existing ``out`` is replaced only with
-    ``overwrite=True`` (and only once the new one is complete).
+    ``overwrite=True`` (and only once the new one is complete). A writer that was
+    killed leaves its temporary folder behind: the next writer of the same ``out``
+    removes it (:func:`remove_stale_partials`).
 
     Args:
         out: the sequence folder to create.
@@ -216,9 +286,12 @@ class SequenceWriter:
             message = f"output folder {str(self.out)!r} already exists (use overwrite / --force to replace it)"
             raise OutputExistsError(message)
         self.out.parent.mkdir(parents=True, exist_ok=True)
+        remove_stale_partials(self.out)
         self._tmp = Path(
             tempfile.mkdtemp(prefix=f".{self.out.name}.", suffix=".partial", dir=self.out.parent)
         )
+        owner = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.time()}
+        (self._tmp / OWNER_FILE).write_text(json.dumps(owner) + "\n", encoding="utf-8")
         if self.sensor.kind == "depth":
             (self._tmp / "depth").mkdir()
             (self._tmp / "labels").mkdir()
@@ -356,6 +429,7 @@ class SequenceWriter:
         meta = dict(self.metadata)
         meta["frames"] = len(self._index) or len(self._scans)
         (tmp / "sequence.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
+        (tmp / OWNER_FILE).unlink()
         if self.out.exists():
             old = Path(
                 tempfile.mkdtemp(prefix=f".{self.out.name}.", suffix=".old", dir=self.out.parent)
@@ -576,14 +650,14 @@ class TumSequence(FrameSource):
         """The frames' timestamps, seconds, as listed."""
         return [t for _, t, _ in self._entries]
 
-    def _decoded(self) -> Iterator[tuple[Callable[[], npt.NDArray[np.uint16]], Path]]:
+    def _decoded(self) -> Generator[tuple[Callable[[], npt.NDArray[np.uint16]], Path]]:
         """Per depth entry, in order: a call that returns its decoded image (or raises
         what :func:`read_depth_png` raises), and the file. With decoding threads the
         images are decoded ahead in a bounded window."""
         files = [self.folder / fields[0] for _, _, fields in self._entries]
         if self.decode_threads == 0:
             for file in files:
-                yield (lambda f=file: read_depth_png(f)), file
+                yield partial(read_depth_png, file), file
             return
         from concurrent.futures import Future, ThreadPoolExecutor
 
@@ -696,6 +770,7 @@ __all__ = [
     "pose_matrix",
     "read_depth_png",
     "read_labels",
+    "remove_stale_partials",
     "tum_sensor",
     "write_png",
 ]

@@ -363,3 +363,109 @@ def test_a_scan_sequence_reads_back_as_scans(tmp_path):
     np.testing.assert_allclose(frames[0].ranges, ranges[0], atol=1e-4)
     assert np.isinf(frames[1].ranges).all()
     assert not os.path.exists(tmp_path / "scans" / "depth")
+
+
+KILLED_WRITER = """
+import sys, time
+import numpy as np
+from datasets.tum import SequenceWriter
+from interfaces.sensor import Intrinsics, SensorDescription
+sensor = SensorDescription(kind="depth", intrinsics=Intrinsics(32, 24, 30.0, 30.0, 15.5, 11.5),
+                           depth_scale=5000.0, ground="auto", name="small")
+with SequenceWriter(sys.argv[1], sensor) as writer:
+    writer.add_depth(0.0, np.full((24, 32), 1000, dtype=np.uint16))
+    print("writing", flush=True)
+    time.sleep(60)
+"""
+
+
+def test_a_killed_writer_leaves_a_partial_folder_that_the_next_writer_removes(tmp_path):
+    import signal
+    import subprocess
+    import sys
+
+    out = tmp_path / "seq"
+    root = Path(__file__).resolve().parents[2]
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", KILLED_WRITER, str(out)], stdout=subprocess.PIPE, env=env, text=True
+    )
+    try:
+        assert proc.stdout is not None and proc.stdout.readline().strip() == "writing"
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    left = [p for p in tmp_path.iterdir() if p.name.endswith(".partial")]
+    assert len(left) == 1 and not out.exists()
+    write_small(out)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["seq"]
+    assert not (out / ".owner").exists()
+    assert len(TumSequence(out)) == 4
+
+
+def test_partial_folders_of_live_writers_are_kept_and_unowned_old_ones_removed(tmp_path):
+    from datasets.tum import OWNER_FILE, STALE_AFTER_S, remove_stale_partials
+
+    out = tmp_path / "seq"
+    live = tmp_path / ".seq.live.partial"
+    live.mkdir()
+    (live / OWNER_FILE).write_text(
+        f'{{"pid": {os.getpid()}, "host": "{__import__("socket").gethostname()}", "started": 0}}'
+    )
+    fresh = tmp_path / ".seq.fresh.partial"  # no owner file, just made: maybe being set up
+    fresh.mkdir()
+    old = tmp_path / ".seq.old1.partial"  # no owner file, untouched for long
+    old.mkdir()
+    past = __import__("time").time() - 2 * STALE_AFTER_S
+    os.utime(old, (past, past))
+    other = tmp_path / ".other.x.partial"  # another sequence's: not ours to judge
+    other.mkdir()
+    os.utime(other, (past, past))
+    assert remove_stale_partials(out) == [old]
+    assert live.is_dir() and fresh.is_dir() and other.is_dir()
+
+
+def test_a_writer_killed_while_replacing_a_sequence_gets_the_old_one_back(tmp_path):
+    from datasets.tum import remove_stale_partials
+
+    out = tmp_path / "seq"
+    write_small(out)
+    before = snapshot(out)
+    out.rename(tmp_path / ".seq.abcd.old")  # killed after moving the old one aside
+    remove_stale_partials(out)
+    assert snapshot(out) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["seq"]
+
+
+def test_decoding_threads_yield_the_same_frames_and_the_same_skips(tmp_path):
+    folder = tmp_path / "seq"
+    write_small(folder, n=12)
+    # damage two frames: one truncated, one not a PNG
+    names = sorted((folder / "depth").iterdir())
+    names[3].write_bytes(names[3].read_bytes()[:100])
+    names[8].write_bytes(b"not a png at all")
+    results = {}
+    for threads in (0, 1, 3):
+        with TumSequence(folder, skip_bad=True, decode_threads=threads) as seq:
+            frames = list(seq)
+            results[threads] = ([f.depth.tobytes() for f in frames], [str(s) for s in seq.skipped])
+        with pytest.raises(RecordingError, match="truncated PNG"):
+            list(TumSequence(folder, decode_threads=threads))
+    assert len(results[0][0]) == 10 and len(results[0][1]) == 2
+    assert results[0] == results[1] == results[3]
+
+
+def test_a_reader_stopped_early_ends_its_decoding_threads(tmp_path):
+    import threading
+
+    folder = tmp_path / "seq"
+    write_small(folder, n=12)
+    seq = TumSequence(folder, decode_threads=2)
+    frames = iter(seq)
+    next(frames)
+    assert any(t.name.startswith("tum-decode") for t in threading.enumerate())
+    seq.close()
+    assert not any(t.name.startswith("tum-decode") for t in threading.enumerate())
