@@ -83,18 +83,15 @@ class SupervisorConfig:
             periods: a loaded machine, or a long compiled call that holds the
             interpreter, delays the heartbeat thread; the driver's own command watchdog,
             0.5 s by default, zeroes the wheels sooner when drive commands stop).
-        state_period: how often the supervisor sends the driver's state (the robot's
-            stream comes every 15 ms).
         start_timeout: the supervisor must have opened the port by then.
     """
 
     heartbeat_period: float = 0.05
     heartbeat_timeout: float = 1.0
-    state_period: float = 0.015
     start_timeout: float = 20.0
 
     def __post_init__(self) -> None:
-        for name in ("heartbeat_period", "heartbeat_timeout", "state_period", "start_timeout"):
+        for name in ("heartbeat_period", "heartbeat_timeout", "start_timeout"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and 0 < value <= 60):
                 message = f"SupervisorConfig.{name} must be a finite number in (0, 60] seconds, got {value!r}"
@@ -178,11 +175,15 @@ class _Writer:
     def __init__(self, fd: int, patience: float = 0.25) -> None:
         self.fd = fd
         self.patience = patience
+        self.lock = threading.Lock()
         os.set_blocking(fd, False)
 
     def send(self, message: Any) -> None:
         data = pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
-        view = memoryview(struct.pack(">I", len(data)) + data)
+        with self.lock:  # the publisher thread and the request loop both write
+            self._write(memoryview(struct.pack(">I", len(data)) + data))
+
+    def _write(self, view: memoryview) -> None:
         deadline = time.monotonic() + self.patience
         while view:
             try:
@@ -233,6 +234,8 @@ class _Supervisor:
         self.driver: Create2Driver | None = None
         self.config = SupervisorConfig()
         self.terminate: list[str] = []
+        self.done = threading.Event()
+        self.gone: list[str] = []
 
     def run(self) -> int:
         try:
@@ -240,10 +243,29 @@ class _Supervisor:
         except ClientGone as exc:
             _leave(self.driver, f"the client is gone ({exc})")
             return 0
+        finally:
+            self.done.set()
+
+    def _publish(self) -> None:
+        """Send the state as soon as each sensor frame has been taken in (odometry is
+        then as fresh at the client as at the driver, one pipe hop later)."""
+        driver = self.driver
+        assert driver is not None
+        seen = driver.frame_count
+        while not self.done.is_set():
+            try:
+                driver.wait_for_frame(timeout=0.1, after=seen)
+            except DriverError:
+                pass  # no frame (port lost, stream stale): send the state anyway
+            seen = driver.frame_count
+            try:
+                self.send(("state", _snapshot(driver)))
+            except ClientGone as exc:
+                self.gone.append(str(exc))
+                return
 
     def _loop(self) -> int:
         last_heard = time.monotonic()
-        next_state = 0.0
         while True:
             now = time.monotonic()
             driver = self.driver
@@ -253,12 +275,14 @@ class _Supervisor:
             if self.reader.eof:
                 _leave(driver, "the client's pipe closed (the loop process ended)")
                 return 0
+            if self.gone:
+                raise ClientGone(self.gone[0])
             moving = driver is not None and driver.command != (0.0, 0.0)
             if moving and now - last_heard > self.config.heartbeat_timeout:
                 _leave(driver, f"no heartbeat from the client for {now - last_heard:.2f} s")
                 return EXIT_HEARTBEAT_LOST
             try:
-                messages = self.reader.read(min(self.config.state_period, 0.02))
+                messages = self.reader.read(0.02)
             except InterruptedError:
                 continue
             if messages:
@@ -268,9 +292,6 @@ class _Supervisor:
                 if status is not None:
                     return status
                 last_heard = time.monotonic()  # a call may block (a mode change: 0.5 s)
-            if self.driver is not None and time.monotonic() >= next_state:
-                next_state = time.monotonic() + self.config.state_period
-                self.send(("state", _snapshot(self.driver)))
 
     def _handle(self, message: Any) -> int | None:
         """Act on one message; an exit status when the supervisor is done."""
@@ -288,6 +309,7 @@ class _Supervisor:
                 return 2
             self.send(("state", _snapshot(self.driver)))
             self.send(("opened", None))
+            threading.Thread(target=self._publish, name="supervisor-state", daemon=True).start()
             return None
         if kind == "close":
             _, leave = message

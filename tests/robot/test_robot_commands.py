@@ -1,8 +1,10 @@
-"""`wallguard drive` and `wallguard emulate create2`, end to end on a pty."""
+"""`wallguard drive` and `wallguard emulate create2`, end to end on a pty; drive fails safe
+(signals, an outright kill, a lost port)."""
 
 from __future__ import annotations
 
 import math
+import signal
 import subprocess
 import sys
 import threading
@@ -141,3 +143,73 @@ def test_drive_command_stops_on_a_bump_and_names_it(make_emulator, wall_world, c
     assert wait_until(lambda: emulator.mode == OIMode.PASSIVE)
     assert emulator.commanded == (0.0, 0.0)
     assert emulator.pose[0] == pytest.approx(0.45 - 0.17, abs=0.005)
+
+
+def test_drive_waits_for_a_port_that_comes_back_and_finishes_the_square(
+    emulator, capsys, wait_until
+):
+    def pull_the_cable() -> None:
+        assert wait_until(lambda: emulator.commanded[0] > 0.1, timeout=20.0)
+        emulator.lose_port(0.3)  # a USB glitch of 0.3 s in the middle of a side
+
+    thread = threading.Thread(target=pull_the_cable, daemon=True)
+    thread.start()
+    argv = ["drive", "--port", emulator.port, "--side", "0.3", "--stale-timeout", "0.3"]
+    rc = main(argv)
+    thread.join(timeout=5.0)
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert "link to the robot lost" in out and "link back after" in out
+    assert wait_until(lambda: emulator.mode == OIMode.PASSIVE)
+    x, y, _ = emulator.pose
+    # the robot drove on for the 0.3 s no host could reach it (as a real one would);
+    # odometry counted that, and the square still closes
+    assert math.hypot(x, y) < 0.05
+
+
+def test_drive_gives_up_on_a_port_that_does_not_return_and_warns_the_robot_may_move(
+    emulator, capsys, wait_until
+):
+    def pull_the_cable() -> None:
+        assert wait_until(lambda: emulator.commanded[0] > 0.1, timeout=20.0)
+        emulator.lose_port(60.0)
+
+    thread = threading.Thread(target=pull_the_cable, daemon=True)
+    thread.start()
+    rc = main(["drive", "--port", emulator.port, "--side", "1.0", "--link-timeout", "0.5"])
+    thread.join(timeout=5.0)
+    err = capsys.readouterr().err
+    assert rc == 3, err
+    assert "did not come back within" in err
+    assert "a real robot may still be moving" in err
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP, signal.SIGKILL])
+def test_a_signal_or_a_kill_to_drive_stops_the_robot_and_leaves_it_in_passive(
+    emulator, wait_until, signum
+):
+    process = subprocess.Popen(
+        [sys.executable, "-m", "wallguard", "drive", "--port", emulator.port, "--side", "1.0"],
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert wait_until(lambda: emulator.commanded[0] > 0.05, timeout=30.0)
+        process.send_signal(signum)
+        _, err = process.communicate(timeout=20)
+        assert wait_until(
+            lambda: emulator.commanded == (0.0, 0.0) and emulator.mode == OIMode.PASSIVE,
+            timeout=5.0,
+        )
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait(timeout=10)
+    if signum == signal.SIGKILL:
+        assert process.returncode == -signum
+        assert "the client's pipe closed" in err  # the supervisor stopped it
+    else:
+        assert process.returncode == 128 + signum, err
+        assert "robot stopped, left in PASSIVE" in err
