@@ -69,9 +69,10 @@ RANGES: dict[str, Range] = {
     "ImpedanceParams.max_penetration_rate": Range(0.0, 10.0, "m/s", low_open=True),
 }
 
-#: The stiffest band the integrator accepts, 1/s: K / (B + B_e) at most this, so that
-#: :func:`avoidance.stable_substep` keeps h K / (B + B_e) <= 1/2 above its 0.2 ms floor.
-MAX_STIFFNESS_RATE = 2500.0
+#: The stiffest band the integrator accepts, 1/s: K / (B + B_e) at most this. The spring is
+#: explicit within a step of at least 0.2 ms (:func:`avoidance.stable_substep`'s floor), and
+#: h K / (B + B_e) <= 1 keeps it monotone there (it diverges at 2).
+MAX_STIFFNESS_RATE = 5000.0
 #: The slowest the robot's correction may respond, seconds: M_e / B_e at most this.
 MAX_ROBOT_TIME_CONSTANT = 10.0
 

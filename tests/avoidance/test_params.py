@@ -123,7 +123,7 @@ def test_parameters_outside_their_physical_range_are_refused_at_load_time(
 
 
 def test_a_wall_too_stiff_for_its_damping_is_refused_with_the_rate_it_needs():
-    # K / (B + B_e) = 1e5 / 2 1/s would need a step of 5 microseconds: it used to creep in
+    # K / (B + B_e) = 1e5 / 2 1/s would need a step of 10 microseconds: it used to creep in
     with pytest.raises(ParameterError, match=r"layers\[0\] \(q = 0.4 m\): K / \(B \+ B_e\)"):
         params_from_dict({"layers": [{"radius": 0.4, "stiffness": 1e5}]})
     stiff_but_damped = params_from_dict(
