@@ -291,8 +291,9 @@ class Clusters:
     def detections(self) -> tuple[Obstacle, ...]:
         """One untracked :class:`Obstacle` per cluster, nearest first; ``id`` = index."""
         if self._detections is None:
-            self._detections = tuple(
-                obstacle_from_geometry(i, row) for i, row in enumerate(self.geometry)
+            k = self.geometry.shape[0]
+            self._detections = obstacles_from_geometry(
+                np.arange(k, dtype=np.int64), self.geometry, np.zeros((k, 2))
             )
         return self._detections
 

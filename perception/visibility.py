@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numba as nb
 import numpy as np
@@ -118,6 +118,27 @@ def footprint_corners_of(geometry: npt.NDArray[np.float64]) -> npt.NDArray[np.fl
     return out
 
 
+@nb.njit(cache=True, nogil=True)
+def _boxes_meet(lo: Any, hi: Any, axes: Any, v_lo: Any, v_hi: Any) -> Any:
+    """(k,) bool: whether each box ``[lo[i], hi[i]]`` overlaps the convex volume whose
+    extent along each candidate axis ``axes[a]`` is ``[v_lo[a], v_hi[a]]`` (no axis
+    separates them)."""
+    out = np.empty(lo.shape[0], dtype=np.bool_)
+    for i in range(lo.shape[0]):
+        meets = True
+        for a in range(axes.shape[0]):
+            c = 0.0
+            r = 0.0
+            for d in range(3):
+                c += 0.5 * (lo[i, d] + hi[i, d]) * axes[a, d]
+                r += 0.5 * (hi[i, d] - lo[i, d]) * abs(axes[a, d])
+            if c + r < v_lo[a] or c - r > v_hi[a]:
+                meets = False
+                break
+        out[i] = meets
+    return out
+
+
 def _check_ranges(where: str, min_range: float, max_range: float) -> None:
     if not (math.isfinite(min_range) and min_range >= 0 and max_range > min_range):
         message = (
@@ -186,12 +207,13 @@ class CameraView:
         self, lo: npt.NDArray[np.float64], hi: npt.NDArray[np.float64]
     ) -> npt.NDArray[np.bool_]:
         """(k,) bool: each box ``[lo, hi]`` ((k, 3) base frame) meets the view volume."""
-        centre = 0.5 * (lo + hi)
-        half = 0.5 * (hi - lo)
-        c = centre @ self.axes.T
-        r = half @ np.abs(self.axes).T
-        separated = (c + r < self.lo) | (c - r > self.hi)
-        return np.asarray(~separated.any(axis=1), dtype=bool)
+        return _boxes_meet(
+            np.ascontiguousarray(lo, dtype=np.float64),
+            np.ascontiguousarray(hi, dtype=np.float64),
+            self.axes,
+            self.lo,
+            self.hi,
+        )
 
     def project(self, points_base: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """(n, 3) float64 ``(u, v, z)``: pixel coordinates and optical-axis depth of
