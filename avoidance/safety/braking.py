@@ -84,35 +84,41 @@ def speed_cap(
 
 
 def rotation_allowance(
-    free_distance: float,
-    sweep_radius: float,
+    free_distance: FloatArray,
+    reach: FloatArray,
     latency: float,
     angular_deceleration: float,
     max_angular_speed: float,
     share: float,
-) -> tuple[float, float]:
-    """The yaw rate the robot may turn at, and the distance that turn can eat.
+) -> tuple[float, FloatArray]:
+    """The yaw rate the robot may turn at, and the distance that turn can eat per point.
 
-    A turn at omega stops after omega T + omega^2 / (2 alpha) radians, and moves every
-    boundary point by at most ``sweep_radius`` metres per radian. The turn may eat
-    ``share`` of the nearest obstacle's free distance; what it may eat is then taken off
-    every free distance of the translation rule.
+    Turning the footprint by phi about the rotation centre changes its distance to a point
+    by at most ``reach * phi``, with reach the smaller of the point's distance from the
+    rotation centre (the point seen from the footprint moves on that arc) and the
+    footprint's sweep radius (no boundary point moves farther). A turn at omega stops after
+    phi = omega T + omega^2 / (2 alpha) radians. The turn may eat ``share`` of every
+    point's free distance; what it may eat is then taken off the translation rule.
+
+    Args:
+        free_distance: (P,) metres, boundary distance less the stop margin.
+        reach: (P,) metres per radian (0: turning does not move the point's distance).
 
     Returns:
-        (omega_max rad/s, sweep m).
+        (omega_max rad/s, sweep (P,) metres).
     """
-    if sweep_radius <= 0.0:
-        return max_angular_speed, 0.0
-    budget = share * max(free_distance, 0.0)
-    if math.isinf(budget):
-        omega = max_angular_speed
-    else:
-        # sweep_radius (omega T + omega^2 / (2 alpha)) = budget, solved for omega
-        a = angular_deceleration
-        omega = a * (math.sqrt(latency * latency + 2.0 * budget / (sweep_radius * a)) - latency)
-        omega = min(omega, max_angular_speed)
-    sweep = sweep_radius * (omega * latency + omega * omega / (2.0 * angular_deceleration))
-    return omega, sweep
+    free = np.asarray(free_distance, dtype=np.float64)
+    arm = np.asarray(reach, dtype=np.float64)
+    moving = arm > 0.0
+    if not moving.any():
+        return max_angular_speed, np.zeros_like(free)
+    # the largest turn phi with arm * phi <= share * free for every point
+    phi = float((share * np.maximum(free[moving], 0.0) / arm[moving]).min())
+    a = angular_deceleration
+    omega = a * (math.sqrt(latency * latency + 2.0 * phi / a) - latency)
+    omega = min(omega, max_angular_speed)
+    turned = omega * latency + omega * omega / (2.0 * a)
+    return omega, arm * turned
 
 
 __all__ = ["admissible_speed", "rotation_allowance", "speed_cap", "stopping_distance"]

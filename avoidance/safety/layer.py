@@ -13,8 +13,8 @@ Each command period, in this order:
    hazards), the speed along the chosen direction is capped so that a comfortable stop
    (comfort deceleration, jerk-limited S-curve, after the latency) ends ``stop_margin``
    short of it (:mod:`avoidance.safety.braking`). Turning is limited so that the footprint's
-   sweep eats at most a quarter of the nearest free distance, and that sweep is taken off
-   every distance.
+   sweep eats at most a quarter of any point's free distance, and that sweep is taken off
+   each distance.
 3. **Comfort (§3).** The output follows that target with its acceleration and jerk limited
    to the profile's comfort limits (a jerk-limited second-order tracker), so a jump of the
    model's velocity (an obstacle leaving the outer wall with M_e = 0) never reaches the
@@ -43,7 +43,7 @@ from interfaces.validation import check_number
 
 FloatArray = npt.NDArray[np.float64]
 
-#: Share of the nearest free distance that turning may eat (the rest is for translation).
+#: Share of each point's free distance that turning may eat (the rest is for translation).
 ROTATION_SHARE = 0.25
 #: Speeds below this (m/s) are no motion.
 SMALL_SPEED = 1e-6
@@ -153,10 +153,12 @@ class SafetyLayer:
         latency = max(float(request.latency), settings.latency_budget, dt)
         distance, _, normals = self.profile.footprint.nearest((x, y, theta), points)
         free = distance - settings.stop_margin
-        nearest = float(free.min()) if len(free) else math.inf
+        # a reported point stands for an obstacle of unknown extent (a wall's nearest point):
+        # turning may bring the farthest corner to it, so every point gets the sweep radius
+        reach = np.full(len(points), self.profile.footprint.sweep_radius)
         omega, sweep = rotation_allowance(
-            nearest,
-            self.profile.footprint.sweep_radius,
+            free,
+            reach,
             latency,
             limits.angular_deceleration,
             limits.max_angular_speed,

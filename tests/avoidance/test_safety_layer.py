@@ -150,10 +150,12 @@ def test_a_robot_touching_its_stop_margin_may_still_back_away_or_slide_along():
 
 
 def chair_free(distance: float) -> float:
-    """The chair's free distance to a point ``distance`` from its boundary: less the stop
-    margin and less what a turn may sweep (a quarter of it)."""
+    """The chair's free distance to a point ``distance`` ahead of its front: less the stop
+    margin and less what a turn may sweep (a quarter of it: the point is farther from the
+    axle than the corners, so the corners' sweep radius binds)."""
     free = distance - CHAIR.safety.stop_margin
-    return free - rotation_allowance(free, CHAIR.footprint.sweep_radius, 0.15, 2.0, 1.5, 0.25)[1]
+    reach = np.array([CHAIR.footprint.sweep_radius])
+    return free - rotation_allowance(np.array([free]), reach, 0.15, 2.0, 1.5, 0.25)[1][0]
 
 
 def test_an_obstacle_inside_the_emergency_distance_is_an_emergency():
@@ -200,9 +202,17 @@ def test_turning_is_slowed_near_obstacles_so_the_corners_do_not_sweep_into_them(
     near = layer.step(request((0.2, 0.0), (0.2, 0.0), [[0.9, 0.6]]))
     assert far.max_angular_speed == CHAIR.limits.max_angular_speed
     assert 0.0 < near.max_angular_speed < far.max_angular_speed
-    omega, sweep = rotation_allowance(0.4, CHAIR.footprint.sweep_radius, 0.15, 2.0, 1.5, 0.25)
-    assert sweep == pytest.approx(0.25 * 0.4)
+    omega, sweep = rotation_allowance(
+        np.array([0.4, 2.0]), np.array([CHAIR.footprint.sweep_radius, 0.3]), 0.15, 2.0, 1.5, 0.25
+    )
+    assert sweep[0] == pytest.approx(0.25 * 0.4)  # the nearest point binds the turn
+    assert sweep[1] == pytest.approx(0.3 / CHAIR.footprint.sweep_radius * 0.1)
     assert omega < 1.5
+    # a wall beside the axle reported by its nearest point: the front corner may swing into
+    # the rest of that wall, so it limits the turn as much as a wall ahead of the corner
+    side = SafetyLayer(CHAIR).step(request((0.2, 0.0), (0.2, 0.0), [[0.0, 0.33 + 0.15]]))
+    ahead = SafetyLayer(CHAIR).step(request((0.2, 0.0), (0.2, 0.0), [[0.80 + 0.15, 0.0]]))
+    assert side.max_angular_speed == pytest.approx(ahead.max_angular_speed)
     # the Create 2 turns on the spot: no sweep, no limit
     assert (
         SafetyLayer(CREATE2).step(request((0.2, 0.0), (0.2, 0.0), [[0.3, 0.0]])).max_angular_speed
