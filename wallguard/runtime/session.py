@@ -14,37 +14,25 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
-from avoidance import ImpedanceParams
 from interfaces.errors import WallGuardError
-from interfaces.scene import Scene
-from interfaces.sensor import SensorDescription
-from robot.diffdrive import DiffDriveParams
-from wallguard.runtime.frame_sources import (
-    RealSenseSource,
-    ReplaySource,
-    SceneCamera,
-    SourceError,
-    SyntheticSource,
-    TickFrames,
-)
-from wallguard.runtime.loop import (
-    Clock,
-    Loop,
-    LoopParams,
-    RunReport,
-    Sink,
-    Tick,
-    VirtualClock,
-    run_live,
-)
-from wallguard.runtime.operators import Operator, operator_from_spec
-from wallguard.runtime.perceivers import MultiSensorPerceiver, OraclePerceiver, PipelinePerceiver
-from wallguard.runtime.robot_backends import SimRobot, create2_on_port, emulated_create2
+
+if TYPE_CHECKING:
+    from avoidance import ImpedanceParams
+    from interfaces.scene import Scene
+    from interfaces.sensor import SensorDescription
+    from wallguard.runtime.loop import Clock, LoopParams, RunReport, Sink, Tick
+    from wallguard.runtime.operators import Operator
 
 Pose = tuple[float, float, float]
 PerceptionMode = Literal["depth", "oracle"]
+
+
+def _loop_params() -> LoopParams:
+    from wallguard.runtime.loop import LoopParams
+
+    return LoopParams()
 
 
 class SessionError(WallGuardError, ValueError):
@@ -151,7 +139,7 @@ class SessionOptions:
     seed: int = 0
     sensor_file: Path | None = None
     perception_params: Any = None
-    loop: LoopParams = field(default_factory=LoopParams)
+    loop: LoopParams = field(default_factory=_loop_params)
     stall_at: float | None = None
     stall_for: float = math.inf
     replay_speed: float = 1.0
@@ -178,6 +166,9 @@ class Session:
         clock: Clock | None = None,
         sinks: list[Sink] | None = None,
     ) -> None:
+        from wallguard.runtime.loop import Loop, VirtualClock
+        from wallguard.runtime.perceivers import PipelinePerceiver
+
         self.sensor_specs: tuple[SensorSpec, ...] = (
             (sensor,) if isinstance(sensor, SensorSpec) else tuple(sensor)
         )
@@ -249,6 +240,9 @@ class Session:
         return (0.0, 0.0, 0.0)
 
     def _robot(self) -> Any:
+        from robot.diffdrive import DiffDriveParams
+        from wallguard.runtime.robot_backends import SimRobot, create2_on_port, emulated_create2
+
         spec = self.robot_spec
         pose = self._start_pose()
         if spec.kind == "sim":
@@ -269,6 +263,8 @@ class Session:
         return self.robot.true_pose()
 
     def _sensor_template(self) -> SensorDescription | None:
+        from interfaces.sensor import SensorDescription
+
         if self.options.sensor_file is None:
             return None
         return SensorDescription.load(self.options.sensor_file)
@@ -306,6 +302,15 @@ class Session:
         return seen_sectors(self.sensors)
 
     def _source_for(self, spec: SensorSpec) -> tuple[Any, SensorDescription | None]:
+        from interfaces.sensor import SensorDescription
+        from wallguard.runtime.frame_sources import (
+            RealSenseSource,
+            ReplaySource,
+            SceneCamera,
+            SyntheticSource,
+            TickFrames,
+        )
+
         o = self.options
         if spec.sensor_file:
             o = replace(
@@ -375,6 +380,13 @@ class Session:
         ), sensor
 
     def _perceiver(self, sensor: SensorDescription | None) -> Any:
+        from wallguard.runtime.frame_sources import SourceError
+        from wallguard.runtime.perceivers import (
+            MultiSensorPerceiver,
+            OraclePerceiver,
+            PipelinePerceiver,
+        )
+
         if self.options.perception == "oracle":
             assert self.scene is not None
             return OraclePerceiver(self.scene, self.robot.true_pose)
@@ -388,6 +400,8 @@ class Session:
         return PipelinePerceiver.for_sensor(sensor, self.options.perception_params)
 
     def _operator(self) -> Operator:
+        from wallguard.runtime.operators import operator_from_spec
+
         spec = self.options.nominal
         if spec is None:
             spec = "scene" if self.scene is not None else "keys"
@@ -402,6 +416,8 @@ class Session:
         on_tick: Callable[[Tick], None] | None = None,
         on_event: Callable[[str, float], None] | None = None,
     ) -> RunReport:
+        from wallguard.runtime.loop import run_live
+
         return run_live(
             self.loop,
             self.source,
