@@ -268,6 +268,7 @@ class SensorDescription:
             low=0.0,
             low_open=True,
             high=MAX_RANGE,
+            allow_inf=True,
         )
         if not (self.max_range > self.min_range):
             message = (

@@ -68,12 +68,15 @@ def check_number(
         low_open, high_open: whether the bound itself is excluded.
         integer: the value must be a whole number (returned as a float all the same;
             use :func:`check_integer` for an ``int``).
-        allow_inf: +inf is accepted (a limit that is off) when ``high`` allows it.
+        allow_inf: +inf is accepted (a limit that is off), whatever ``high`` is: the
+            bound applies to the finite values.
         error: the exception class to raise (a package's own ``ValidationError`` kin).
     """
     expected = describe_range(low, high, low_open=low_open, high_open=high_open)
     if integer:
         expected = expected.replace("a finite number", "a whole number", 1)
+    if allow_inf:
+        expected += " (or inf: off)"
     ok = isinstance(value, (int, float)) and not isinstance(value, bool)
     number = float(value) if ok else math.nan
     if ok and not math.isfinite(number):
@@ -82,7 +85,12 @@ def check_number(
         ok = False
     if ok and low is not None and (number < low or (low_open and number == low)):
         ok = False
-    if ok and high is not None and (number > high or (high_open and number == high)):
+    if (
+        ok
+        and high is not None
+        and number != math.inf
+        and (number > high or (high_open and number == high))
+    ):
         ok = False
     if not ok:
         message = f"{where} must be {expected}, got {value!r}"

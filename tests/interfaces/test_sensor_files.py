@@ -106,7 +106,11 @@ def test_intrinsics_beyond_a_physical_camera_name_the_file_and_field(
     [
         ({"depth_scale": 0.0}, "depth_scale (raw units per metre) must be a finite number > 0"),
         ({"depth_scale": 1e9}, "<= 1000000, got 1000000000.0"),
-        ({"max_range": math.inf}, "max_range (m) must be a finite number > 0 and <= 1000"),
+        (
+            {"max_range": 1e9},
+            "max_range (m) must be a finite number > 0 and <= 1000 (or inf: off), got 1000000000.0",
+        ),
+        ({"max_range": -math.inf}, "max_range (m) must be a finite number > 0"),
         ({"min_range": -1.0}, "min_range (m) must be a finite number >= 0"),
     ],
 )
@@ -114,6 +118,10 @@ def test_range_limits_and_depth_scale_are_bounded(kwargs, expected):
     with pytest.raises(ValidationError) as info:
         SensorDescription(kind="cloud", ground="auto", **kwargs)
     assert expected in str(info.value)
+
+
+def test_a_sensor_without_a_range_limit_says_inf():
+    assert SensorDescription(kind="cloud", ground="auto", max_range=math.inf).max_range == math.inf
 
 
 def test_a_mount_is_within_100_m_of_the_robot_and_its_angles_are_finite():

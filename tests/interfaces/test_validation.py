@@ -14,7 +14,9 @@ def test_a_number_in_range_comes_back_as_a_float() -> None:
 
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf, True, "1", None, [1.0]])
 def test_non_finite_and_non_numbers_are_refused_naming_the_field(bad: object) -> None:
-    with pytest.raises(ValidationError, match=r"sensor.toml: intrinsics.fx must be a finite number"):
+    with pytest.raises(
+        ValidationError, match=r"sensor.toml: intrinsics.fx must be a finite number"
+    ):
         check_number("sensor.toml: intrinsics.fx", bad)
 
 
@@ -32,6 +34,15 @@ def test_infinity_only_where_allowed() -> None:
     assert check_number("limit", math.inf, low=0.0, allow_inf=True) == math.inf
     with pytest.raises(ValidationError):
         check_number("limit", -math.inf, low=0.0, allow_inf=True)
+
+
+def test_an_upper_bound_applies_to_finite_values_when_inf_means_off() -> None:
+    assert check_number("range", math.inf, low=0.0, high=1000.0, allow_inf=True) == math.inf
+    with pytest.raises(
+        ValidationError,
+        match=r"range must be a finite number >= 0 and <= 1000 \(or inf: off\), got 1000000000.0",
+    ):
+        check_number("range", 1e9, low=0.0, high=1000.0, allow_inf=True)
 
 
 def test_integers() -> None:

@@ -183,7 +183,7 @@ cy = 239.5
         ),
         (
             SENSOR.format(extra="max_range = 1e9", fx="525.0", mount="z = 0.5"),
-            r"SensorDescription.max_range \(m\) must be a finite number > 0 and <= 1000",
+            r"SensorDescription.max_range \(m\) must be a finite number > 0 and <= 1000 \(or inf: off\)",
         ),
         ("kind = \n", "not valid TOML"),
     ],
