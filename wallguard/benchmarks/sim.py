@@ -101,8 +101,10 @@ def _timed(run: Any, repeats: int) -> tuple[float, float, Any]:
 
 def pillar_scene(count: int, duration: float) -> Any:
     """A straight 0.5 m/s drive along y = 0 past ``count`` pillars (0.1 m radius) set in
-    two rows 0.45 m either side of the path, evenly along x in [1, 1 + 0.3 count] m: every
-    pillar enters the outer walls (obstacles the model works on, not ones it skips)."""
+    two rows 0.45 m either side of the path, every 0.3 m along x from 1 m: the oracle
+    computes every pillar's nearest point each frame and the model tests each against its
+    outer wall each sub-step; those the robot passes push it (the nearest are in reach of
+    the walls from the start)."""
     from interfaces.scene import CircleObstacle, RobotSpec, Scene
 
     obstacles = tuple(

@@ -36,7 +36,7 @@ import numpy as np
 import numpy.typing as npt
 
 from avoidance import ImpedanceController, ImpedanceParams
-from interfaces.errors import ValidationError, WallGuardError
+from interfaces.errors import WallGuardError
 from interfaces.frames import Frame
 from interfaces.obstacle import Obstacle
 from robot.tracker import Tracker, TrackerParams
@@ -181,16 +181,21 @@ class LoopParams:
     link_timeout: float = 5.0
 
     def __post_init__(self) -> None:
-        for name in ("speed_limit", "frame_period", "max_step", "stall_timeout", "link_timeout"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                message = f"LoopParams.{name} must be a finite number > 0, got {value!r}"
-                raise ValidationError(message)
-        if not (isinstance(self.resume_frames, int) and self.resume_frames >= 1):
-            message = (
-                f"LoopParams.resume_frames must be an integer >= 1, got {self.resume_frames!r}"
+        from interfaces.validation import check_number
+
+        # bounds a robot, a sensor and a person can live with (seconds, m/s)
+        highs = {
+            "speed_limit": 10.0,
+            "frame_period": 10.0,
+            "max_step": 10.0,
+            "stall_timeout": 60.0,
+            "link_timeout": 3600.0,
+        }
+        for name, high in highs.items():
+            check_number(
+                f"LoopParams.{name}", getattr(self, name), low=0.0, low_open=True, high=high
             )
-            raise ValidationError(message)
+        check_number("LoopParams.resume_frames", self.resume_frames, low=1, high=1000, integer=True)
 
 
 # -- one tick ----------------------------------------------------------------------------
@@ -368,6 +373,7 @@ class Loop:
         """Continue from a :meth:`checkpoint` (typically unpickled)."""
         self.perceiver = checkpoint["perceiver"]
         self.robot = checkpoint["robot"]
+        self.holonomic = bool(getattr(self.robot, "holonomic", False))
         self.controller = checkpoint["controller"]
         self.tracker = checkpoint["tracker"]
         self.guard = checkpoint.get("guard", self.guard)

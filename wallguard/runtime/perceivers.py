@@ -374,13 +374,14 @@ class OraclePerceiver:
         self.geometry = SceneGeometry(scene)
         self._geometry = [_primitive_geometry(o) for o in scene.obstacles]
         self._velocities = self.geometry.velocity
+        self._all = np.arange(self.geometry.count)
 
     def _seen(self, t: float, pose: Pose) -> tuple[npt.NDArray[np.intp], FloatArray]:
         """Indices of the footprints within range and their nearest points (world)."""
         centre = np.array(pose[:2], dtype=np.float64)
         nearest = self.geometry.nearest(centre, t)
         if math.isinf(self.max_range):
-            return np.arange(len(nearest)), nearest
+            return self._all, nearest
         d = nearest - centre
         keep = np.nonzero(np.hypot(d[:, 0], d[:, 1]) <= self.max_range)[0]
         return keep, nearest[keep]
@@ -427,9 +428,10 @@ class OraclePerceiver:
         obstacles = OracleObstacles(
             lambda: self._build(t, seen_from, keep, nearest_base), len(keep)
         )
+        velocities = self._velocities.copy() if keep is self._all else self._velocities[keep]
         return Perceived(
             obstacles=obstacles,
-            velocities_world=self._velocities[keep].copy(),
+            velocities_world=velocities,
             timings={},
             nearest_base=nearest_base,
         )
