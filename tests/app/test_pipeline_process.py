@@ -346,3 +346,21 @@ def test_the_atomic_exchange_is_available_here_or_the_two_renames_are_used(tmp_p
         assert (a / "x").read_text() == "b" and (b / "x").read_text() == "a"
     else:  # the system has no renameat2: nothing moved
         assert (a / "x").read_text() == "a" and (b / "x").read_text() == "b"
+
+
+def test_the_run_steps_alone_bad_options_and_the_frames_left_to_do(tmp_path):
+    from wallguard.cli import build_parser
+    from wallguard.commands.process import Prepared, check_options, frames_to_do
+    from wallguard.outputs import OutputError
+
+    parse = build_parser().parse_args
+    with pytest.raises(OutputError, match="--limit"):
+        check_options(parse(["process", "seq", "--out", str(tmp_path), "--limit", "0"]))
+    with pytest.raises(OutputError, match="--checkpoint-every"):
+        check_options(parse(["process", "seq", "--out", str(tmp_path), "--checkpoint-every", "-1"]))
+    # a recording of 10 frames, 5 done by an earlier session, at most 8 in all: 3 to do
+    recording = list(range(10))
+    prepared = Prepared(None, "id", None, None, recording, 0, iter(recording[1:]), "seq")
+    args = parse(["process", "seq", "--out", str(tmp_path), "--limit", "8"])
+    stream, total = frames_to_do(args, prepared, done=5)
+    assert (list(stream), total) == ([5, 6, 7], 8)

@@ -338,6 +338,7 @@ def time_ours(
     for i, d in enumerate(depth_frames):
         pipeline.process(DepthFrame(timestamp=i / 30.0, depth=d, sensor=sensor, index=i))
     times: list[float] = []
+    cpu: list[float] = []
     stages: dict[str, list[float]] = {s: [] for s in STAGES}
     ok = True
     for i in range(frames):
@@ -345,14 +346,20 @@ def time_ours(
         frame = DepthFrame(
             timestamp=k / 30.0, depth=depth_frames[i % len(depth_frames)], sensor=sensor, index=k
         )
+        c0 = time.thread_time()
         t0 = time.perf_counter()
         result = pipeline.process(frame)
         times.append(time.perf_counter() - t0)
+        cpu.append(time.thread_time() - c0)
         for s in STAGES:
             stages[s].append(result.timings[s])
         ok &= matches_truth([np.asarray(o.nearest) for o in result.obstacles])
     return {
         **_percentiles(times),
+        # CPU time of the calling thread (the passes run in it with threads = 1): on a
+        # loaded machine the wall clock also counts the time the thread waited to run
+        "cpu_p50_ms": float(np.median(cpu) * 1e3),
+        "cpu_p99_ms": float(np.percentile(cpu, 99) * 1e3),
         "stages_p50_ms": {s: float(np.median(v) * 1e3) for s, v in stages.items()},
         "found_all": bool(ok),
     }
@@ -473,6 +480,13 @@ def run(args: argparse.Namespace) -> int:
                 f"{pair['ours']['p99_ms']:>8.3f}m {pair['open3d_reference']['p50_ms']:>8.2f}m "
                 f"{pair['open3d_reference']['p99_ms']:>8.2f}m {pair['speedup_p50']:>8.1f}x  "
                 f"{'yes' if pair['same_obstacles'] else 'NO'}"
+            )
+    for name, e in entries.items():
+        for label, pair in (("known", e), ("auto", e["auto_floor"])):
+            o = pair["ours"]
+            print(
+                f"{name:>11} {label:>6} ours CPU time p50 {o['cpu_p50_ms']:.3f} ms, "
+                f"p99 {o['cpu_p99_ms']:.3f} ms (one thread)"
             )
     print(
         "(m = milliseconds per frame; ours: frame -> tracked obstacles, all stages; "

@@ -227,12 +227,11 @@ def process(args: argparse.Namespace, reader: Any = None) -> tuple[dict[str, Any
     wired: Wired | None = None
     try:
         wired = wire_loop(args, prepared)
-        done = drive(args, prepared, wired)
-        summary = finish_run(args, prepared, wired, done, time.perf_counter() - started)
+        drive(args, prepared, wired)
+        summary = finish_run(args, prepared, wired, time.perf_counter() - started)
         paths = prepared.outputs.finish(
             summary, rerun_target=args.rerun, recording_id=prepared.recording_id
         )
-        wired.logger = None
     except BaseException:
         # leave .partial as it is (the last checkpoint stays valid) and close what is open
         if wired is not None and wired.logger is not None:
@@ -421,7 +420,7 @@ def drive(args: argparse.Namespace, prepared: Prepared, wired: Wired) -> int:
 
 
 def finish_run(
-    args: argparse.Namespace, prepared: Prepared, wired: Wired, done: int, wall_time: float
+    args: argparse.Namespace, prepared: Prepared, wired: Wired, wall_time: float
 ) -> dict[str, Any]:
     """Close the recording and the files; the run's summary (without ``complete``)."""
     from wallguard.outputs import summarise_files
