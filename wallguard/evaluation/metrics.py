@@ -21,7 +21,8 @@ Definitions (one row per scenario x controller x operator x seed):
 * ``intervention``: how much of the operator's intent the controller changed,
   integral |v - v_cmd| dt / integral |v_cmd| dt.
 * ``unintended_motion_m``: distance the robot travelled that the operator did not ask
-  for: while the command was zero, plus motion against the command's direction.
+  for: while the command was zero (except while slowing down), plus motion against the
+  command's direction.
 * ``emergency_events``: rising edges of the emergency column.
 """
 
@@ -140,7 +141,10 @@ def run_metrics(
     along = np.einsum("ij,ij->i", v, np.where(idle[:, None], 0.0, cmd)) / np.where(
         idle, 1.0, cmd_speed
     )
-    unintended = float((np.where(idle, speed, np.maximum(0.0, -along)) * dt).sum())
+    # braking to a stop after the command fell to zero is asked for; holding speed is not
+    braking = np.concatenate([[False], speed[1:] < speed[:-1] - 1e-9])
+    drift = np.where(idle & ~braking, speed, 0.0)
+    unintended = float((np.where(idle, drift, np.maximum(0.0, -along)) * dt).sum())
     asked = float((cmd_speed * dt).sum())
     changed = float((np.hypot(*(v - cmd).T) * dt).sum())
     optimal_time = (optimal_length / speed_limit) if optimal_length else 0.0

@@ -1,40 +1,42 @@
 """The one adapter between the evaluation and the closed loop: one scenario x controller
 x operator x seed -> a trajectory and a row of metrics.
 
-Everything the evaluation knows about how a run is stepped lives here, so that a new
-loop or safety layer changes this module only. The loop is the one every controller
-shares, at the scene's control period ``scene.dt``:
+Every run goes through the one loop (:class:`wallguard.runtime.loop.Loop`, driven in
+simulated time by :func:`wallguard.runtime.loop.run_virtual`), as ``wallguard sim`` and a
+live run do. Each control period (the scene's ``dt``):
 
-1. the obstacles are read (the scene's exact geometry, or the depth camera rendered at
-   the robot's pose and perceived, ``perception="depth"``);
+1. the perceiver reports the obstacles (the scene's exact geometry,
+   :class:`~wallguard.runtime.perceivers.OraclePerceiver`, or the depth camera rendered
+   at the robot's pose and perceived, ``perception="depth"``);
 2. the operator gives its command X'_e (:mod:`wallguard.evaluation.operators`);
-3. the controller turns it into the velocity sent to the base: ``none`` passes it
-   through, ``zones`` is the Nav2 baseline (:mod:`wallguard.evaluation.zones`), the
-   impedance controllers run :class:`avoidance.ImpedanceController` (eqs. 7-10) with
-   their parameter set (the paper's point of view: obstacle distances from the centre),
-   and ``wallguard`` feeds the model the profile's footprint points
-   (``avoidance.footprint.model_points``) and puts the safety layer
-   (``avoidance.safety.SafetyLayer``, the suite's profile) after it;
-4. the robot executes it for the period (the paper's point mass, or a differential
-   drive tracked with eqs. 11-13); every base clips to the robot's speed limit.
+3. the impedance model (eqs. 7-10) corrects it, and the loop's velocity guard has the
+   last word. The controllers differ in that guard: ``none`` passes the operator's
+   command through (the model's output is discarded), ``zones`` is the Nav2 baseline
+   (:mod:`wallguard.evaluation.zones`), the impedance controllers have no guard (the
+   paper's model alone), and ``wallguard`` has the safety layer
+   (``avoidance.safety.SafetyLayer``, the suite's profile);
+4. the back-end executes it (the paper's point mass, or a differential drive tracked
+   with eqs. 11-13).
 
-A run ends at the goal, at the first contact (signed clearance < 0) or at the scene's
-duration. A scene whose goal is its start is a parked chair: it runs for the whole
-duration and succeeds if nothing touched it.
+The evaluation's robot is a disc of the scene's radius: the safety layer's profile keeps
+its limits and settings with that disc as its footprint, so that its clearances are the
+simulator's. A run ends at the goal, at the first contact (signed clearance < 0) or at
+the scene's duration. A scene whose goal is its start is a parked chair: it runs for the
+whole duration and succeeds if nothing touched it.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Any, Literal, Protocol
+from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
 
-from avoidance import ImpedanceController, params_from_dict, resolve_params
-from avoidance.footprint import Footprint, model_points
-from avoidance.safety import RobotProfile, SafetyLayer, SafetyRequest, load_profile
+from avoidance import params_from_dict, resolve_params
+from avoidance.footprint import Footprint
+from avoidance.safety import SafetyDecision, SafetyLayer, SafetyRequest, load_profile
 from interfaces.errors import ValidationError
 from interfaces.scene import Scene
 from wallguard.evaluation.metrics import REST_SPEED, Outcome, run_metrics
@@ -96,145 +98,91 @@ def controller_spec(name: str, wallguard_params: str = "paper-exp2") -> Controll
     return ControllerSpec(label or params.name or "tuned", "impedance", params.to_dict())
 
 
-class _Controller(Protocol):
-    def step(
-        self,
-        t: float,
-        pose: Pose,
-        command: FloatArray,
-        points: FloatArray,
-        velocities: FloatArray,
-        scan: FloatArray,
-        dt: float,
-    ) -> tuple[FloatArray, bool]: ...
+class PassThrough:
+    """The ``none`` controller as a velocity guard: the operator's command goes to the base."""
+
+    def step(self, request: SafetyRequest) -> SafetyDecision:
+        command = np.asarray(request.operator_velocity, dtype=np.float64).copy()
+        return SafetyDecision(velocity=command, reason="off")
+
+    def reset(self, velocity: npt.ArrayLike = (0.0, 0.0)) -> None:
+        return None
 
 
-class _Passthrough:
-    def step(
-        self,
-        t: float,
-        pose: Pose,
-        command: FloatArray,
-        points: FloatArray,
-        velocities: FloatArray,
-        scan: FloatArray,
-        dt: float,
-    ) -> tuple[FloatArray, bool]:
-        return command.copy(), False
+class ZonesGuard:
+    """The ``zones`` baseline as a velocity guard: the operator's command through the
+    velocity smoother and the collision monitor, which sees the obstacles' outlines
+    (a scan) at the frame's time (``clock[0]``, seconds)."""
 
-
-class _Zones:
-    def __init__(self, radius: float) -> None:
+    def __init__(self, world: World, radius: float, clock: list[float]) -> None:
         self.monitor = CollisionMonitor(ZonesParams.for_footprint(radius))
+        self.world = world
+        self.clock = clock
+        self._static = None if world.moving.any() else world.surface_samples(0.0)[0]
 
-    def step(
-        self,
-        t: float,
-        pose: Pose,
-        command: FloatArray,
-        points: FloatArray,
-        velocities: FloatArray,
-        scan: FloatArray,
-        dt: float,
-    ) -> tuple[FloatArray, bool]:
-        return self.monitor.step(pose[:2], pose[2], command, scan, dt)
+    def scan(self, request: SafetyRequest) -> FloatArray:
+        if self._static is not None:
+            return self._static
+        return self.world.surface_samples(self.clock[0])[0]
 
-
-class _Impedance:
-    """The paper's model; with ``guard`` the model sees the profile's footprint
-    (``avoidance.footprint.model_points``) and the safety layer follows it."""
-
-    def __init__(self, spec: ControllerSpec, scene: Scene, profile: str) -> None:
-        assert spec.params is not None
-        self.params = params_from_dict(spec.params, where=f"controller {spec.name!r} params")
-        self.model = ImpedanceController(self.params, speed_limit=scene.robot.max_speed)
-        self.guard: SafetyLayer | None = None
-        self.profile: RobotProfile | None = None
-        if spec.guard:
-            # the evaluation's robot is a disc of the scene's radius: the profile keeps its
-            # limits and settings, its footprint becomes that disc (clearances agree)
-            loaded = load_profile(profile)
-            self.profile = replace(loaded, footprint=Footprint.circle(scene.robot.radius))
-            self.guard = SafetyLayer(self.profile)
-
-    def step(
-        self,
-        t: float,
-        pose: Pose,
-        command: FloatArray,
-        points: FloatArray,
-        velocities: FloatArray,
-        scan: FloatArray,
-        dt: float,
-    ) -> tuple[FloatArray, bool]:
-        if self.guard is None or self.profile is None:
-            result = self.model.step(pose[:2], points, command, dt, obstacle_velocities=velocities)
-            return result.velocity, False
-        command = self.profile.clip_command(command)
-        virtual = model_points(self.profile.footprint, pose, points, self.profile.reference_radius)
-        result = self.model.step(pose[:2], virtual, command, dt, obstacle_velocities=velocities)
-        decision = self.guard.step(
-            SafetyRequest(
-                dt=dt,
-                pose=pose,
-                operator_velocity=command,
-                model_velocity=result.velocity,
-                obstacles_world=points,
-                latency=dt,
-            )
+    def step(self, request: SafetyRequest) -> SafetyDecision:
+        x, y, theta = request.pose
+        velocity, stopped = self.monitor.step(
+            (x, y), theta, request.operator_velocity, self.scan(request), request.dt
         )
-        return np.asarray(decision.velocity, dtype=np.float64), bool(decision.emergency)
+        return SafetyDecision(
+            velocity=velocity, emergency=stopped, limited=True, reason=self.monitor.action
+        )
+
+    def reset(self, velocity: npt.ArrayLike = (0.0, 0.0)) -> None:
+        self.monitor.reset(velocity)
 
 
-def make_controller(spec: ControllerSpec, scene: Scene, profile: str) -> _Controller:
+class PerceivedZonesGuard(ZonesGuard):
+    """``zones`` with a perceived scene: each reported obstacle point counts as
+    ``min_points`` scan points (a cluster)."""
+
+    def scan(self, request: SafetyRequest) -> FloatArray:
+        points = np.asarray(request.obstacles_world, dtype=np.float64).reshape(-1, 2)
+        return np.repeat(points, self.monitor.params.min_points, axis=0)
+
+
+def make_guard(
+    spec: ControllerSpec,
+    scene: Scene,
+    profile: str,
+    world: World,
+    clock: list[float],
+    perception: str = "oracle",
+) -> Any:
+    """The loop's velocity guard for ``spec`` (None: the model's velocity goes through)."""
     if spec.kind == "none":
-        return _Passthrough()
+        return PassThrough()
     if spec.kind == "zones":
-        return _Zones(scene.robot.radius)
-    return _Impedance(spec, scene, profile)
+        cls = ZonesGuard if perception == "oracle" else PerceivedZonesGuard
+        return cls(world, scene.robot.radius, clock)
+    if spec.guard:
+        loaded = load_profile(profile)
+        return SafetyLayer(replace(loaded, footprint=Footprint.circle(scene.robot.radius)))
+    return None
 
 
-class _Body:
-    """The base: the paper's point mass, or a differential drive (tracker eqs. 11-13)."""
+class _Run:
+    """The operator as the loop sees it, finished when the run ends (goal or contact)."""
 
-    def __init__(self, scene: Scene, model: RobotModel) -> None:
-        r = scene.robot
-        self.model = model
-        self.position = np.array([r.x, r.y], dtype=np.float64)
-        self.theta = r.theta
-        self.velocity = np.zeros(2)
-        self.limit = r.max_speed
-        self._drive: Any = None
-        self._tracker: Any = None
-        if model == "diffdrive":
-            from robot import DiffDriveRobot, Tracker, TrackerParams
+    def __init__(self, operator: Any) -> None:
+        self.operator = operator
+        self.over = False
 
-            params = TrackerParams(wheel_base=r.wheel_base, max_wheel_speed=r.max_speed)
-            self._tracker = Tracker(params)
-            self._drive = DiffDriveRobot(params.drive_params(), pose=(r.x, r.y, r.theta))
+    def nominal(self, t: float, pose: Pose) -> FloatArray:
+        return np.asarray(self.operator.nominal(t, pose), dtype=np.float64)
 
-    def step(self, command: FloatArray, dt: float, intent: FloatArray) -> None:
-        speed = float(np.hypot(*command))
-        if speed > self.limit:
-            command = command * (self.limit / speed)
-        if self._drive is None:
-            self.velocity = command.copy()
-            self.position = self.position + dt * command
-            # a point mass has no heading: it faces the operator's intent (wallguard.sim)
-            if float(np.hypot(*intent)) > 1e-6:
-                self.theta = math.atan2(intent[1], intent[0])
-            return
-        before = self.position.copy()
-        target = (float(command[0]), float(command[1]))
-        n = max(1, math.ceil(dt / 0.01 - 1e-9))  # the tracker at 100 Hz within the period
-        for _ in range(n):
-            pose = (float(self.position[0]), float(self.position[1]), self.theta)
-            left, right = self._tracker.wheel_speeds(pose, target, dt / n)
-            self._drive.step(left, right, dt / n)
-            state = self._drive.state
-            self.position = np.array([state.x, state.y], dtype=np.float64)
-            self.theta = float(state.theta)
-        self.velocity = (self.position - before) / dt
+    @property
+    def finished(self) -> bool:
+        return self.over
+
+    def close(self) -> None:
+        return None
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -258,28 +206,6 @@ def scene_path(scene: Scene) -> PlannedPath | None:
     return plan_path(scene, (r.x, r.y), r.goal, r.radius)
 
 
-def _obstacle_reader(scene: Scene, world: World, perception: Perception, seed: int) -> Any:
-    if perception == "oracle":
-
-        def read(t: float, pose: Pose) -> tuple[FloatArray, FloatArray, FloatArray]:
-            points, _ = world.nearest(pose[:2], t)
-            scan, _ = world.surface_samples(t)
-            return points, world.velocities, scan
-
-        return read
-    from wallguard.runtime.perceivers import depth_obstacle_source
-
-    source = depth_obstacle_source(scene, width=160, height=120, seed=seed)
-
-    def read_depth(t: float, pose: Pose) -> tuple[FloatArray, FloatArray, FloatArray]:
-        points, velocities = source(t, pose)
-        # one perceived point stands for a cluster: repeat it so a zone's min_points counts it
-        scan = np.repeat(np.asarray(points).reshape(-1, 2), ZonesParams().min_points, axis=0)
-        return np.asarray(points).reshape(-1, 2), np.asarray(velocities).reshape(-1, 2), scan
-
-    return read_depth
-
-
 def run_one(
     scene: Scene,
     controller: ControllerSpec,
@@ -297,75 +223,99 @@ def run_one(
         profile: the robot profile the safety layer uses (``wallguard`` controller).
         path: the scene's planned path when the caller already has it (:func:`scene_path`).
     """
-    if scene.robot.goal is None:
+    from wallguard.runtime.frame_sources import TickFrames
+    from wallguard.runtime.loop import Loop, LoopParams, run_virtual
+    from wallguard.runtime.perceivers import OraclePerceiver
+    from wallguard.runtime.robot_backends import PointMassRobot, SimRobot
+
+    r = scene.robot
+    if r.goal is None:
         message = f"scene {scene.name!r} ({scene.source}): the evaluation needs a goal"
         raise ValidationError(message)
     path = path if path is not None else scene_path(scene)
     world = World(scene)
-    intent = make_operator(operator, scene, seed, path=path)
-    control = make_controller(controller, scene, profile)
-    body = _Body(scene, robot)
-    read = _obstacle_reader(scene, world, perception, seed)
-    goal = np.asarray(scene.robot.goal, dtype=np.float64)
-    radius = scene.robot.radius
+    run = _Run(make_operator(operator, scene, seed, path=path))
+    start = (r.x, r.y, r.theta)
+    backend: Any
+    tracker = None
+    if robot == "pointmass":
+        backend = PointMassRobot(start, (0.0, 0.0))
+    else:
+        from robot.diffdrive import DiffDriveParams
+        from robot.tracker import TrackerParams
+
+        drive = DiffDriveParams(wheel_base=r.wheel_base, max_wheel_speed=r.max_speed)
+        backend = SimRobot(start, drive)
+        tracker = TrackerParams(wheel_base=r.wheel_base, max_wheel_speed=r.max_speed)
+    if perception == "oracle":
+        perceiver: Any = OraclePerceiver(scene, backend.true_pose)
+    else:
+        from wallguard.runtime.perceivers import depth_obstacle_source
+        from wallguard.sim import SourcePerceiver
+
+        source = depth_obstacle_source(scene, width=160, height=120, seed=seed)
+        perceiver = SourcePerceiver(source, backend.true_pose)
+    clock = [0.0]
+    guard = make_guard(controller, scene, profile, world, clock, perception)
+    # none and zones discard the model's output; it still runs (the loop's one path)
+    table = controller.params or resolve_params("paper-exp1").to_dict()
+    params = params_from_dict(table, where=f"controller {controller.name!r} params")
     dt = scene.dt
-    steps = math.floor(scene.duration / dt + 1e-9)
-    rows: list[tuple[float, ...]] = []
-    outcome = Outcome(reached=False)
-    scan_cache: FloatArray | None = None
-    static_scan = not bool(world.moving.any())
-    # a goal at the start is a parked chair: the operator commands nothing, the run lasts
-    parked = (
-        float(np.hypot(goal[0] - scene.robot.x, goal[1] - scene.robot.y))
-        <= scene.robot.goal_tolerance
+    loop = Loop(
+        perceiver,
+        params,
+        run,
+        backend,
+        tracker=tracker,
+        settings=LoopParams(
+            speed_limit=r.max_speed,
+            frame_period=dt,
+            max_step=max(0.2, 2.0 * dt),
+            stall_timeout=max(0.15, 3.0 * dt),
+        ),
+        guard=guard,
+        virtual_time=True,
     )
-    for k in range(steps + 1):
-        t = k * dt
-        pose: Pose = (float(body.position[0]), float(body.position[1]), float(body.theta))
-        nearest, distances = world.nearest(body.position, t)
-        gaps = distances - radius
+    frames = TickFrames()
+    goal = np.asarray(r.goal, dtype=np.float64)
+    # a goal at the start is a parked chair: the operator commands nothing, the run lasts
+    parked = float(np.hypot(goal[0] - r.x, goal[1] - r.y)) <= r.goal_tolerance
+    rows: list[tuple[float, ...]] = []
+    ended: list[Outcome] = []
+
+    def frame(t: float, index: int) -> Any:
+        clock[0] = t
+        return frames.frame(backend.true_pose(), t, index)
+
+    def on_tick(tick: Any) -> None:
+        x, y, theta = tick.true_pose if tick.true_pose is not None else tick.pose
+        t = float(tick.t)
+        _, distances = world.nearest((x, y), t)
+        gaps = distances - r.radius
         clearance = float(gaps.min()) if len(gaps) else math.inf
+        if robot == "diffdrive":
+            vx, vy, _ = backend.velocity()
+            moving_at = (float(vx), float(vy))
+        else:
+            moving_at = (float(tick.velocity[0]), float(tick.velocity[1]))
+        before = rows[-1][4:6] if rows else (0.0, 0.0)
+        command = (float(tick.nominal[0]), float(tick.nominal[1]))
+        rows.append((t, x, y, theta, *moving_at, *command, clearance, float(tick.emergency)))
         if clearance < 0.0:
             hit = int(np.argmin(gaps))
-            at_rest = float(np.hypot(*body.velocity)) < REST_SPEED and bool(world.moving[hit])
-            rows.append((t, *pose, *body.velocity, 0.0, 0.0, clearance, 0.0))
-            outcome = Outcome(False, None, True, at_rest, world.names[hit])
-            break
-        if not parked and float(np.hypot(*(goal - body.position))) <= scene.robot.goal_tolerance:
-            rows.append((t, *pose, 0.0, 0.0, 0.0, 0.0, clearance, 0.0))
-            outcome = Outcome(True, t)
-            break
-        if k == steps:
-            rows.append((t, *pose, *body.velocity, 0.0, 0.0, clearance, 0.0))
-            outcome = Outcome(parked, None)  # a parked chair succeeds by staying untouched
-            break
-        command = intent.nominal(t, pose)
-        if perception == "oracle" and static_scan and scan_cache is not None:
-            points, velocities, scan = nearest, world.velocities, scan_cache
-        elif perception == "oracle":
-            points, velocities = nearest, world.velocities
-            scan = world.surface_samples(t)[0]
-            scan_cache = scan
-        else:
-            points, velocities, scan = read(t, pose)
-            scan_cache = scan
-        velocity, emergency = control.step(t, pose, command, points, velocities, scan, dt)
-        body.step(np.asarray(velocity, dtype=np.float64), dt, command)
-        rows.append(
-            (
-                t,
-                *pose,
-                *body.velocity,
-                float(command[0]),
-                float(command[1]),
-                clearance,
-                float(emergency),
-            )
-        )
+            at_rest = math.hypot(*before) < REST_SPEED and bool(world.moving[hit])
+            ended.append(Outcome(False, None, True, at_rest, world.names[hit]))
+            run.over = True
+        elif not parked and math.hypot(goal[0] - x, goal[1] - y) <= r.goal_tolerance:
+            ended.append(Outcome(True, t))
+            run.over = True
+
+    run_virtual(loop, frame, dt, scene.duration, on_tick=on_tick)
+    # the parked chair succeeds by staying untouched
+    outcome = ended[0] if ended else Outcome(parked, None)
     trajectory = np.asarray(rows, dtype=np.float64).reshape(-1, 10)
-    metrics = run_metrics(
-        trajectory, outcome, path.length if path is not None else None, scene.robot.max_speed
-    )
+    optimal = path.length if path is not None else None
+    metrics = run_metrics(trajectory, outcome, optimal, r.max_speed)
     metrics["guard"] = profile if controller.guard else ""
     return RunOutput(trajectory=trajectory, metrics=metrics)
 
@@ -373,9 +323,11 @@ def run_one(
 __all__ = [
     "BUILTIN_CONTROLLERS",
     "ControllerSpec",
+    "PassThrough",
     "RunOutput",
+    "ZonesGuard",
     "controller_spec",
-    "make_controller",
+    "make_guard",
     "run_one",
     "scene_path",
 ]
