@@ -146,7 +146,8 @@ class SafetyLayer:
         settings = self.profile.safety
 
         # §2: what the operator asked for
-        wanted, reason = self._intent(self.profile.clip_command(operator), model, theta, sectors)
+        command = self.profile.clip_command(operator)
+        wanted, reason = self._intent(command, model, theta, sectors)
         wanted = _clip_norm(wanted, limits.max_speed)
 
         # §1: free distances from the footprint (and what turning may eat of them)
@@ -181,11 +182,12 @@ class SafetyLayer:
                 reason = "stop-distance"
 
         # §3: comfort limits on the output
-        out, accel = self._track(target, dt)
+        asked = max(_norm(command), _norm(wanted) if settings.yield_ else 0.0)
+        out, accel = self._track(target, dt, asked)
         if reason == "free" and _norm(out - target) > 1e-9:
             reason = "comfort"
         # never faster than the operator asked, except while braking down to it
-        out_speed, asked, before = _norm(out), _norm(wanted), _norm(self._v)
+        out_speed, before = _norm(out), _norm(self._v)
         if out_speed > asked and out_speed > before:
             out = out * (max(asked, before) / out_speed)
             accel = (out - self._v) / dt
@@ -248,32 +250,54 @@ class SafetyLayer:
             reason = "intent"
         return v, reason
 
-    def _track(self, target: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
+    def _track(
+        self, target: FloatArray, dt: float, bound: float = math.inf
+    ) -> tuple[FloatArray, FloatArray]:
         """§3: one step of a jerk-limited tracker of ``target``: (velocity, acceleration).
 
         The acceleration heads for the largest value from which ramping down at the jerk
         limit still ends exactly on the target (discrete form of a = sqrt(2 j |e|)), moves
-        there by at most j dt, and stays within the comfort acceleration.
+        there by at most j dt, and stays within the comfort acceleration. Its component
+        along the velocity is held, the same way, to what still ends within the speed
+        ``bound`` (the operator's speed), so a turn at full speed does not swing out past it.
         """
         a_max = self.profile.limits.comfort_acceleration
         j_max = self.profile.limits.comfort_jerk
         v, a = self._v, self._a
+        jd = j_max * dt
+
+        def reach(room: float) -> float:
+            return 0.5 * (-jd + math.sqrt(jd * jd + 8.0 * j_max * max(room, 0.0)))
+
         error = target - v
         gap = _norm(error)
-        if gap > 0.0:
-            jd = j_max * dt
-            reach = 0.5 * (-jd + math.sqrt(jd * jd + 8.0 * j_max * gap))
-            desired = error / gap * min(a_max, reach)
+        desired = error / gap * min(a_max, reach(gap)) if gap > 0.0 else np.zeros(2)
+        speed = _norm(v)
+        change = desired - a
+        if math.isfinite(bound) and speed > SMALL_SPEED:
+            ahead = v / speed
+            excess = float(desired @ ahead) - reach(bound - speed)
+            if excess > 0.0:
+                desired = desired - excess * ahead
+                change = desired - a
+            # the part along the velocity first (it keeps the speed within the bound), the
+            # turning part with what is left of the jerk budget
+            radial = min(max(float(change @ ahead), -jd), jd)
+            turning = _clip_norm(
+                change - float(change @ ahead) * ahead, math.sqrt(jd * jd - radial * radial)
+            )
+            change = radial * ahead + turning
         else:
-            desired = np.zeros(2)
-        accel = _clip_norm(a + _clip_norm(desired - a, j_max * dt), a_max)
+            change = _clip_norm(change, jd)
+        accel = _clip_norm(a + change, a_max)
         out = v + accel * dt
         if gap > 0.0 and float(error @ (target - out)) <= 0.0:
             # this step reaches (or would pass) the target: land on it where the jerk limit
             # allows (a target that moved towards the output may not allow it: then pass it
             # by a little and come back), and always on a stop (never through zero)
             landing = (target - v) / dt
-            if _norm(landing - a) <= j_max * dt * (1.0 + 1e-9) or _norm(target) <= SMALL_SPEED:
+            through_zero = _norm(target) <= SMALL_SPEED and float(out @ v) <= 0.0
+            if _norm(landing - a) <= j_max * dt * (1.0 + 1e-9) or through_zero:
                 out = target.copy()
                 accel = landing
         return out, accel
