@@ -255,8 +255,8 @@ def test_a_lost_robot_is_a_non_zero_exit_with_a_warning_that_it_may_still_be_mov
 
 OPEN_FLOOR = Scene(
     robot=RobotSpec(mode="constant", velocity=(0.2, 0.0), speed=0.2, max_speed=0.5),
-    obstacles=(CircleObstacle((1.5, 0.1), 0.2),),
-    duration=4.0,
+    obstacles=(CircleObstacle((1.2, 0.0), 0.2),),
+    duration=8.0,
     name="open_floor",
 )
 
@@ -280,16 +280,18 @@ def test_the_running_summary_equals_the_summary_of_every_tick():
     with Session(
         SensorSpec("synthetic", "open_floor"), RobotBackendSpec("sim"), options, scene=OPEN_FLOOR
     ) as session:
-        report = session.run(4.0, on_tick=on_tick)
+        report = session.run(8.0, on_tick=on_tick)
     expected = closed_loop_summary(OPEN_FLOOR, ticks, report)
     got = running.figures(report.reason)
-    assert got.keys() == expected.keys()
-    for key, value in expected.items():
-        if isinstance(value, float) and math.isfinite(value):
-            assert got[key] == pytest.approx(value), key
+    assert {"min_clearance_m", "stopped", "max_jerk_mps3", "path_length_m"} <= got.keys()
+    for key, value in got.items():
+        assert key in expected, key
+        if isinstance(value, float):
+            assert value == pytest.approx(expected[key], rel=1e-9, abs=1e-12), key
         else:
-            assert got[key] == value, key
+            assert value == expected[key], key
     assert running.frames == len(ticks) > 50
+    assert got["stopped"]  # it stopped in front of the post, and the summaries agree on when
 
 
 def test_sensor_specifications_take_their_own_sensor_file():
@@ -333,3 +335,68 @@ def test_a_forward_camera_and_a_rear_camera_see_front_and_back_together(tmp_path
     front = seen_sectors([session.sensors[0]])
     assert front is not None
     assert math.degrees(front[0, 1]) == pytest.approx(39.3, abs=0.2)
+
+
+def _in_a_terminal(slave_name: str):
+    """preexec_fn: a session of its own with the pty as its controlling terminal."""
+
+    def become() -> None:
+        os.setsid()
+        fd = os.open(slave_name, os.O_RDWR)  # the first tty a session leader opens is its own
+        for target in (0, 1, 2):
+            if target != 1:
+                os.dup2(fd, target)
+
+    return become
+
+
+def test_keys_in_a_terminal_that_is_lost_stop_the_robot_and_the_summary_is_kept(tmp_path):
+    master, slave = os.openpty()
+    slave_name = os.ttyname(slave)
+    os.close(slave)
+    process = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "wallguard",
+            "live",
+            *_common(tmp_path),
+            "--robot",
+            "emulator",
+            "--nominal",
+            "keys:0.5",
+        ],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        text=True,
+        env=dict(os.environ, PYTHONUNBUFFERED="1"),
+        preexec_fn=_in_a_terminal(slave_name),  # no threads run in the child yet
+    )
+    screen = bytearray()
+    try:
+        deadline = time.monotonic() + 60.0
+        while b"Ctrl-C stops the robot" not in screen and time.monotonic() < deadline:
+            with contextlib.suppress(OSError):
+                import select
+
+                if select.select([master], [], [], 0.1)[0]:
+                    screen += os.read(master, 4096)
+        assert b"Ctrl-C stops the robot" in screen, screen.decode(errors="replace")
+        for _ in range(40):  # a held up arrow: the terminal repeats it
+            os.write(master, b"\x1b[A")
+            time.sleep(0.05)
+        os.close(master)  # the terminal is gone (a window closed, an SSH link dropped)
+        master = -1
+        out, _ = process.communicate(timeout=30)
+    finally:
+        if master >= 0:
+            os.close(master)
+        if process.poll() is None:
+            process.kill()
+            process.wait(timeout=10)
+    summary = json.loads(out)  # the summary is not lost
+    assert summary["robot_mode_at_exit"] == "PASSIVE"
+    assert summary["frames"] >= 3
+    # the terminal's hangup (SIGHUP) or the key reader's watchdog ended it, never a crash
+    assert process.returncode in (0, 128 + signal.SIGHUP), summary
+    assert summary.get("signal") == "SIGHUP" or "terminal" in summary.get("operator_fault", "")

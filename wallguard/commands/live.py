@@ -22,6 +22,7 @@ aggregates rather than every tick, :func:`safety_figures`, :func:`build_summary`
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import sys
@@ -34,6 +35,13 @@ from typing import Any
 #: Exit status when the robot link was lost and did not come back (a real robot may
 #: still be moving); 128 + N after signal N (130 for Ctrl-C), 0 otherwise.
 EXIT_ROBOT_LOST = 3
+
+
+def say(line: str) -> None:
+    """A line on stderr; a terminal that is gone (the reason the run ended, perhaps) is
+    not an error: the summary on stdout matters more."""
+    with contextlib.suppress(OSError, ValueError):
+        print(line, file=sys.stderr, flush=True)
 
 
 def register(sub: Any) -> None:
@@ -299,11 +307,7 @@ def open_viewer(args: argparse.Namespace) -> Any:
         return rerun_log.to_file(args.rerun)
     if args.rerun_serve:
         recording, url, web = rerun_log.serve()
-        print(
-            f"rerun: view the run with `rerun --connect {url}` or in a browser at {web}",
-            file=sys.stderr,
-            flush=True,
-        )
+        say(f"rerun: view the run with `rerun --connect {url}` or in a browser at {web}")
         return recording
     return None
 
@@ -357,12 +361,18 @@ class PortLossInjection:
 
 
 class LiveSummary:
-    """Running aggregates of a live run (a bounded amount of memory however long it runs).
+    """Running aggregates of a live run: a bounded amount of memory however long it runs.
 
-    Call it with every tick. :meth:`figures` gives the keys of
-    ``wallguard.runtime.session.closed_loop_summary`` (goal, contact and clearance from the
-    true poses, with a scene) from the aggregates rather than from a list of every tick.
+    Call it with every tick. :meth:`figures` gives the motion figures of the one summary
+    schema (``wallguard.sim.summarise``, docs/simulation.md: goal, contact, clearance,
+    stop, path length, peak speed, acceleration and jerk, from the true poses and the
+    commanded velocities) as ``wallguard.runtime.session.closed_loop_summary`` computes
+    them from a list of every tick, plus the frame count, the final speed and wheel
+    speeds, and what the velocity guard did.
     """
+
+    #: below this speed (m/s) the robot counts as at rest (``wallguard.sim.REST_SPEED``)
+    REST_SPEED = 0.01
 
     def __init__(self, scene: Any = None) -> None:
         self.scene = scene
@@ -373,24 +383,70 @@ class LiveSummary:
         self.min_clearance = math.inf
         self.last_clearance: float | None = None
         self.time_to_goal: float | None = None
-        self._clearance: Any = None
+        self.path_length = 0.0
+        self.max_speed = 0.0
+        self.max_accel = 0.0
+        self.max_jerk = 0.0
+        self.nominal_clipped = False
+        self.limited = 0
+        self.emergencies = 0
+        self.max_cut = 0.0
+        self.reasons: dict[str, int] = {}
+        self._first_t: float | None = None
+        self._last_xy: tuple[float, float] | None = None
+        self._last_v: tuple[float, float] | None = None
+        self._last_accel: tuple[float, float] | None = None
+        self._rest_since: float | None = None
+        self._geometry: Any = None
         if scene is not None:
-            from datasets.geometry import Clearance
+            from wallguard.runtime.perceivers import SceneGeometry
 
-            self._clearance = Clearance(scene)
+            geometry = SceneGeometry(scene)
+            self._geometry = geometry if geometry.count else None
 
     def __call__(self, tick: Any) -> None:
+        import numpy as np
+
+        t = round(float(tick.t), 9)
+        vx, vy = (float(v) for v in tick.velocity)
+        speed = math.hypot(vx, vy)
+        pose = tick.true_pose if tick.true_pose is not None else tick.pose
         self.frames += 1
         self.last_speed = float(tick.speed)
         self.last_wheels = (float(tick.wheels[0]), float(tick.wheels[1]))
-        self.last_t = float(tick.t)
-        if self._clearance is None:
+        self.max_speed = max(self.max_speed, speed)
+        self.nominal_clipped = self.nominal_clipped or bool(getattr(tick, "nominal_clipped", False))
+        reason = str(getattr(tick, "guard_reason", "off"))
+        self.reasons[reason] = self.reasons.get(reason, 0) + 1
+        self.limited += bool(getattr(tick, "limited", False))
+        self.emergencies += bool(getattr(tick, "emergency", False))
+        model = getattr(tick, "model_velocity", None)
+        if model is not None:
+            self.max_cut = max(self.max_cut, float(np.hypot(*model)) - float(tick.speed))
+        if self._last_xy is not None:
+            self.path_length += math.hypot(pose[0] - self._last_xy[0], pose[1] - self._last_xy[1])
+        if self._last_v is not None:
+            dt = t - self.last_t
+            accel = ((vx - self._last_v[0]) / dt, (vy - self._last_v[1]) / dt)
+            self.max_accel = max(self.max_accel, math.hypot(*accel))
+            if self._last_accel is not None:
+                jerk = (
+                    (accel[0] - self._last_accel[0]) / dt,
+                    (accel[1] - self._last_accel[1]) / dt,
+                )
+                self.max_jerk = max(self.max_jerk, math.hypot(*jerk))
+            self._last_accel = accel
+        if speed >= self.REST_SPEED:
+            self._rest_since = None
+        elif self._rest_since is None:
+            self._rest_since = t
+        self._last_xy = (float(pose[0]), float(pose[1]))
+        self._last_v = (vx, vy)
+        self.last_t = t
+        if self._first_t is None:
+            self._first_t = t
+        if self.scene is None:
             return
-        pose = tick.true_pose if tick.true_pose is not None else tick.pose
-        c = float(self._clearance.minimum(pose[0], pose[1], tick.t))
-        if math.isfinite(c):
-            self.min_clearance = min(self.min_clearance, c)
-            self.last_clearance = c
         robot = self.scene.robot
         if (
             self.time_to_goal is None
@@ -398,26 +454,55 @@ class LiveSummary:
             and robot.goal is not None
             and math.hypot(pose[0] - robot.goal[0], pose[1] - robot.goal[1]) <= robot.goal_tolerance
         ):
-            self.time_to_goal = float(tick.t)
+            self.time_to_goal = t
+        if self._geometry is not None:
+            xy = np.array([[pose[0], pose[1]]], dtype=np.float64)
+            c = float(self._geometry.clearances(xy, np.array([t])).min(axis=1)[0])
+            if math.isfinite(c):
+                self.min_clearance = min(self.min_clearance, c)
+            self.last_clearance = c if math.isfinite(c) else None
 
     def figures(self, end: str) -> dict[str, Any]:
-        """closed_loop_summary's keys (empty without a scene or a tick)."""
-        if self.scene is None or self.frames == 0:
-            return {}
+        """The summary's figures (strict JSON: None, never NaN or Infinity)."""
+        reached = self.time_to_goal is not None
+        stop = self._rest_since  # at rest from then on (None: moving at the end)
+        stopped = stop is not None and not reached and self.last_t - stop >= 1.0
         finite = math.isfinite(self.min_clearance)
-        return {
-            "scene": self.scene.name,
+        n = max(self.frames, 1)
+        out: dict[str, Any] = {
             "frames": self.frames,
-            "reached_goal": self.time_to_goal is not None,
-            "time_to_goal_s": self.time_to_goal,
-            "collided": bool(finite and self.min_clearance < 0.0),
-            "min_clearance_m": self.min_clearance,
-            "final_clearance_m": self.last_clearance
-            if self.scene.robot.mode == "constant"
-            else None,
-            "final_speed_mps": self.last_speed,
             "end": end,
+            "final_speed_mps": self.last_speed,
+            "nominal_clipped": self.nominal_clipped,
+            "guard": {
+                "intervention_fraction": self.limited / n,
+                "emergency_frames": self.emergencies,
+                "max_speed_cut_mps": self.max_cut,
+                "reasons": dict(self.reasons),
+            }
+            if set(self.reasons) - {"off"}
+            else None,
         }
+        if self.scene is None or self.frames == 0:
+            return out
+        out.update(
+            {
+                "scene": self.scene.name,
+                "reached_goal": reached,
+                "collided": bool(finite and self.min_clearance < 0.0),
+                "min_clearance_m": self.min_clearance if finite else None,
+                "final_clearance_m": self.last_clearance,
+                "time_s": self.last_t,
+                "time_to_goal_s": self.time_to_goal,
+                "stopped": bool(stopped),
+                "stop_time_s": stop if stopped else None,
+                "path_length_m": self.path_length,
+                "max_speed_mps": self.max_speed,
+                "max_accel_mps2": self.max_accel,
+                "max_jerk_mps3": self.max_jerk,
+            }
+        )
+        return out
 
 
 def safety_figures(session: Any, injection: PortLossInjection) -> dict[str, Any]:
@@ -524,6 +609,7 @@ def run(args: argparse.Namespace) -> int:
     signal_stop: StopSignal | None = None
     session = None
     problems: list[str] = []
+    operator_fault: str | None = None
     with stop_on_signals():
         recording = outputs = logger = None
         try:
@@ -536,17 +622,13 @@ def run(args: argparse.Namespace) -> int:
             start = session.clock.now()
 
             def on_event(name: str, t: float) -> None:
-                print(
-                    f"wallguard live: {name} at t = {t - start:.2f} s", file=sys.stderr, flush=True
-                )
+                say(f"wallguard live: {name} at t = {t - start:.2f} s")
 
             supervisor = getattr(getattr(session.robot, "driver", None), "pid", None)
             if supervisor is not None:
-                print(
+                say(
                     f"wallguard live: the Create 2 driver runs in supervisor process {supervisor} "
-                    "(it stops the robot if this process dies)",
-                    file=sys.stderr,
-                    flush=True,
+                    "(it stops the robot if this process dies)"
                 )
             injection.start(session.emulator)
             if recording is not None:
@@ -555,12 +637,10 @@ def run(args: argparse.Namespace) -> int:
                     recording, inputs.params, robot_radius=radius, scene=inputs.scene
                 )
                 session.loop.sinks.append(logger)
-            print(
+            say(
                 f"wallguard live: {' + '.join(args.sensor)} -> {args.robot}, params "
                 f"{inputs.params.name}, stall timeout {args.stall_timeout:g} s "
-                "(Ctrl-C stops the robot)",
-                file=sys.stderr,
-                flush=True,
+                "(Ctrl-C stops the robot)"
             )
             report = session.run(duration, on_tick=running, on_event=on_event)
         except StopSignal as exc:
@@ -569,6 +649,8 @@ def run(args: argparse.Namespace) -> int:
             signal_stop = StopSignal(2)
         finally:
             injection.cancel()
+            if session is not None:
+                operator_fault = getattr(session.operator, "fault", None)
             closers = [c.close for c in (session, logger, outputs) if c is not None]
             problems = _close_all(closers)
     if session is None:
@@ -587,12 +669,20 @@ def run(args: argparse.Namespace) -> int:
         summary["robot_mode_at_exit"] = mode
     if problems:
         summary["close_errors"] = problems
+    if operator_fault is not None:
+        summary["operator_fault"] = operator_fault
+        warnings_before = [
+            f"wallguard live: the operator's input was lost ({operator_fault}); the robot was stopped"
+        ]
+    else:
+        warnings_before = []
     if outputs is not None and running.frames and signal_stop is None:
         from wallguard.outputs import summarise_files
 
         outputs.finish({**summary, **summarise_files(outputs.partial, len(inputs.params.layers))})
     print(json.dumps(summary, indent=2, default=str))
     status, warnings = exit_status(summary, signal_stop)
-    for line in [*(f"wallguard live: while closing: {p}" for p in problems), *warnings]:
-        print(line, file=sys.stderr)
+    closing = [f"wallguard live: while closing: {p}" for p in problems]
+    for line in [*closing, *warnings_before, *warnings]:
+        say(line)
     return status

@@ -391,9 +391,15 @@ class Session:
             assert self.scene is not None
             return OraclePerceiver(self.scene, self.robot.true_pose)
         if getattr(self, "_several_sensors", False):
-            return MultiSensorPerceiver(
-                self.options.perception_params
-            )  # e.g. front and rear scanners
+            # e.g. front and rear scanners; each known sensor's pipeline is built and
+            # compiled now, not on its first frame while the robot moves
+            multi = MultiSensorPerceiver(self.options.perception_params)
+            for known in self.sensors:
+                if known is not None:
+                    pipeline = PipelinePerceiver.for_sensor(known, self.options.perception_params)
+                    pipeline.warm_up()
+                    multi._perceivers[MultiSensorPerceiver.key(known)] = pipeline
+            return multi
         if sensor is None:
             message = f"--sensor {self.sensor_spec.kind}:{self.sensor_spec.argument}: the source has no sensor description"
             raise SourceError(message)
