@@ -68,8 +68,9 @@ MAX_FIELD_OF_VIEW_DEG = 170.0
 MAX_MOUNT_OFFSET = 100.0
 #: Largest range limit, metres (long-range lidars reach a few hundred).
 MAX_RANGE = 1000.0
-#: Raw depth units per metre: from 1 (metres stored as integers) to a micrometre.
-MAX_DEPTH_SCALE = 1.0e6
+#: Raw depth units per metre: from a unit of a kilometre to one of a micrometre (real
+#: sensors store millimetres, 1000, or fifths of one, 5000).
+MIN_DEPTH_SCALE, MAX_DEPTH_SCALE = 1.0e-3, 1.0e6
 #: Most beams a scan geometry may have.
 MAX_BEAMS = 1_000_000
 
@@ -257,8 +258,7 @@ class SensorDescription:
         check_number(
             "SensorDescription.depth_scale (raw units per metre)",
             self.depth_scale,
-            low=0.0,
-            low_open=True,
+            low=MIN_DEPTH_SCALE,
             high=MAX_DEPTH_SCALE,
         )
         check_number("SensorDescription.min_range (m)", self.min_range, low=0.0, high=MAX_RANGE)

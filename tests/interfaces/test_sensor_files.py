@@ -104,7 +104,10 @@ def test_intrinsics_beyond_a_physical_camera_name_the_file_and_field(
 @pytest.mark.parametrize(
     ("kwargs", "expected"),
     [
-        ({"depth_scale": 0.0}, "depth_scale (raw units per metre) must be a finite number > 0"),
+        (
+            {"depth_scale": 1e-300},
+            "depth_scale (raw units per metre) must be a finite number >= 0.001 and <= 1000000",
+        ),
         ({"depth_scale": 1e9}, "<= 1000000, got 1000000000.0"),
         (
             {"max_range": 1e9},
