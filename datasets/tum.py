@@ -68,10 +68,14 @@ MAX_DEFAULT_DECODE_THREADS = 4
 
 
 def default_decode_threads() -> int:
-    """PNG decoding threads of a :class:`TumSequence` by default: one per CPU core
-    beside the caller's thread, at least one, at most :data:`MAX_DEFAULT_DECODE_THREADS`."""
+    """PNG decoding threads of a :class:`TumSequence` by default: one per CPU core, at
+    least two, at most :data:`MAX_DEFAULT_DECODE_THREADS`. A decoding thread also waits
+    for the GIL between its calls while the caller's thread holds it, so two threads
+    keep a core decoding where one would stall (2 cores, the demo's 640x480 sequence
+    under the pipeline: 1 thread 13.5-14.6 frames/s, 2 threads 17.4-18.6, 3 threads
+    15.4-20.7, at a load average of 11)."""
     cores = os.cpu_count() or 1
-    return max(1, min(MAX_DEFAULT_DECODE_THREADS, cores - 1))
+    return max(2, min(MAX_DEFAULT_DECODE_THREADS, cores))
 
 
 class OutputExistsError(DatasetError, FileExistsError):
