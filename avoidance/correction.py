@@ -364,12 +364,13 @@ class ImpedanceController:
         n_layers = len(self._radii)
         s = self.state
         state = np.array([*s.velocity, *s.increment, *s.displacement], dtype=np.float64)
+        # every output is written by the kernel (the breakdown at its last sub-step)
         profile = np.empty((n_sub, 2))
-        per_obstacle = np.zeros((p, 2))
-        per_layer = np.zeros((n_layers, 2))
-        layer = np.full(p, -1, dtype=np.int64)
-        penetration = np.zeros(p)
-        out = np.zeros(7)
+        per_obstacle = np.empty((p, 2))
+        per_layer = np.empty((n_layers, 2))
+        layer = np.empty(p, dtype=np.int64)
+        penetration = np.empty(p)
+        out = np.empty(7)
         substeps(
             self._radii,
             self._layer_mass,

@@ -145,7 +145,7 @@ class PointMassRobot:
         self._profile = path
         self._step = float(step)
         self._segment, self._segment_left = 0, self._step
-        ix, iy = (float(v) for v in np.asarray(intent, dtype=np.float64).reshape(2))
+        ix, iy = float(intent[0]), float(intent[1])  # type: ignore[index]
         self._heading = math.atan2(iy, ix) if math.hypot(ix, iy) > 1e-6 else None
 
     def drive(self, left: float, right: float) -> None:
