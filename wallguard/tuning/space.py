@@ -101,7 +101,7 @@ def suggest(
     b_e = trial.suggest_float("B_e", *space.robot_damping, log=True)
     m_e = trial.suggest_float("M_e", *space.robot_mass)
     radius = trial.suggest_float("q_1", *space.outer_radius)
-    layers = []
+    layers: list[Layer] = []
     for i in range(n_layers):
         if i > 0:
             fraction = trial.suggest_float(f"q_{i + 1}_fraction", *space.inner_fraction)
