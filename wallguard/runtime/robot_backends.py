@@ -136,7 +136,10 @@ class PointMassRobot:
         return (self._v[0], self._v[1], 0.0)
 
     def drive_velocity(
-        self, profile: npt.ArrayLike, step: float, intent: npt.ArrayLike = (0.0, 0.0)
+        self,
+        profile: npt.ArrayLike,
+        step: float,
+        intent: FloatArray | tuple[float, float] = (0.0, 0.0),
     ) -> None:
         path = np.asarray(profile, dtype=np.float64).reshape(-1, 2)
         if len(path) == 0 or not math.isfinite(float(path.sum())) or not (step > 0):
@@ -145,7 +148,7 @@ class PointMassRobot:
         self._profile = path
         self._step = float(step)
         self._segment, self._segment_left = 0, self._step
-        ix, iy = float(intent[0]), float(intent[1])  # type: ignore[index]
+        ix, iy = float(intent[0]), float(intent[1])
         self._heading = math.atan2(iy, ix) if math.hypot(ix, iy) > 1e-6 else None
 
     def drive(self, left: float, right: float) -> None:
