@@ -46,6 +46,7 @@ import sys
 import threading
 import time
 from collections import deque
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import IO, Any
 
@@ -121,6 +122,22 @@ class DriverSnapshot:
 
 
 # -- framing -----------------------------------------------------------------------------
+
+
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """In the main thread, hold signals back while a message is written: a Python signal
+    handler that raises (Ctrl-C, ``wallguard.runtime.signals``) would otherwise cut a
+    message in half and garble every later one. They are delivered right after."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held = signal.valid_signals() - {signal.SIGKILL, signal.SIGSTOP}
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 def _send(stream: IO[bytes], message: Any) -> None:
@@ -473,7 +490,7 @@ class SupervisedDriver:
         if process is None or process.stdin is None or self._dead is not None:
             raise NotConnectedError(self._gone())
         try:
-            with self._write_lock:
+            with self._write_lock, _signals_held():
                 _send(process.stdin, message)
         except (OSError, ValueError) as exc:
             self._mark_dead(f"its pipe failed: {exc}")
