@@ -13,8 +13,8 @@ Open3D reference (``wallguard.benchmarks.perception.Open3DReference`` with
 ``segment_plane``) runs on the same frames, followed by the same model step, so its
 perception-to-force is comparable; ``same_obstacles`` says whether both found the same
 obstacles in every timed frame (the room: both exactly the room's six, as the
-perception benchmark checks; a scene: the same number, nearest points paired within
-two voxels plus three noise sigmas).
+perception benchmark checks; a scene: the same obstacles within :data:`COMPARE_RANGE`,
+nearest points paired within two voxels plus three noise sigmas).
 
 Appears -> command: the room without an obstacle for :data:`SETTLE_FRAMES` frames, then
 with a cylinder 0.5 m ahead (inside the outer wall of the exp-2 model) from frame
@@ -50,6 +50,9 @@ SETTLE_FRAMES = 20
 REACT_FRAMES = 15
 #: A command change smaller than this (m/s, either axis) is no change.
 COMMAND_EPSILON = 1e-6
+#: Scenes: obstacles are compared within this distance of the robot, metres (farther,
+#: depth noise and the support filters decide what either pipeline keeps).
+COMPARE_RANGE = 3.0
 
 
 def register(targets: Any) -> None:
@@ -229,13 +232,16 @@ def time_reference(frames: list[Any], params: Any, warmup: int) -> dict[str, Any
     }
 
 
-def same_nearest(a: list[Any], b: list[Any]) -> bool:
-    """Whether two frames' obstacle lists are the same obstacles: as many, and paired
-    (least total distance) within two voxels plus three noise sigmas at their distance."""
+def same_nearest(a: list[Any], b: list[Any], reach: float = COMPARE_RANGE) -> bool:
+    """Whether two frames' obstacle lists are the same obstacles within ``reach`` metres
+    of the robot: as many there, and paired (least total distance) within two voxels plus
+    three noise sigmas at their distance."""
     from scipy.optimize import linear_sum_assignment
 
     from wallguard.benchmarks.perception import VOXEL, kinect_sigma
 
+    a = [p for p in a if float(np.linalg.norm(p)) <= reach]
+    b = [p for p in b if float(np.linalg.norm(p)) <= reach]
     if len(a) != len(b):
         return False
     if not a:
@@ -244,8 +250,8 @@ def same_nearest(a: list[Any], b: list[Any]) -> bool:
     pb = np.asarray(b, dtype=np.float64).reshape(-1, 2)
     cost = np.linalg.norm(pa[:, None, :] - pb[None, :, :], axis=2)
     rows, cols = linear_sum_assignment(cost)
-    reach = np.array([2 * VOXEL + 3 * kinect_sigma(float(np.linalg.norm(p))) for p in pa[rows]])
-    return bool(np.all(cost[rows, cols] <= reach))
+    tolerance = [2 * VOXEL + 3 * kinect_sigma(float(np.linalg.norm(p))) for p in pa[rows]]
+    return bool(np.all(cost[rows, cols] <= np.array(tolerance)))
 
 
 def compare_obstacles(
@@ -266,7 +272,9 @@ def compare_obstacles(
         }
     else:
         same = [same_nearest(x, y) for x, y in zip(ours["nearest"], reference["nearest"])]
-        out = {"check": "the same number of obstacles, nearest points paired"}
+        out = {
+            "check": f"the same obstacles within {COMPARE_RANGE:g} m, nearest points paired",
+        }
     out.update({"same_obstacles": all(same), "same_frames": int(sum(same)), "frames": len(same)})
     return out
 
