@@ -400,3 +400,34 @@ def test_keys_in_a_terminal_that_is_lost_stop_the_robot_and_the_summary_is_kept(
     # the terminal's hangup (SIGHUP) or the key reader's watchdog ended it, never a crash
     assert process.returncode in (0, 128 + signal.SIGHUP), summary
     assert summary.get("signal") == "SIGHUP" or "terminal" in summary.get("operator_fault", "")
+
+
+def test_a_signal_exits_128_plus_its_number_and_a_lost_robot_exits_3_with_a_warning():
+    from wallguard.commands.live import EXIT_ROBOT_LOST, exit_status
+    from wallguard.runtime.signals import StopSignal
+
+    status, lines = exit_status({"robot_mode_at_exit": "PASSIVE"}, StopSignal(signal.SIGTERM))
+    assert status == 143
+    assert lines == ["wallguard live: SIGTERM received; robot stopped, left in PASSIVE"]
+    status, lines = exit_status({"end": "robot-lost", "last_command_mps": [0.15, 0.15]}, None)
+    assert status == EXIT_ROBOT_LOST == 3
+    assert "+0.15 / +0.15 m/s" in lines[1] and "may still be moving" in lines[1]
+    assert exit_status({"end": "duration"}, None) == (0, [])
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "named"),
+    [
+        ("--rate", "1e9", "--rate"),
+        ("--speed-limit", "nan", "--speed-limit"),
+        ("--link-timeout", "-1", "--link-timeout"),
+        ("--width", "100000", "--width"),
+        ("--lose-port-for", "inf", "--lose-port-for"),
+    ],
+)
+def test_bad_numbers_are_refused_before_anything_starts(option, value, named, capsys):
+    from wallguard.cli import main
+
+    rc = main(["live", "--sensor", "synthetic:office", "--robot", "sim", option, value])
+    assert rc == 2
+    assert named in capsys.readouterr().err
