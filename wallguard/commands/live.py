@@ -47,7 +47,7 @@ def say(line: str) -> None:
 def register(sub: Any) -> None:
     from wallguard.commands.process import _set_help
     from wallguard.commands.sim import add_model_arguments
-    from wallguard.runtime.operators import SPEC_HELP
+    from wallguard.runtime.help_texts import SPEC_HELP
     from wallguard.runtime.session import ROBOT_HELP, SENSOR_HELP
 
     parser = sub.add_parser(

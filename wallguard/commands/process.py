@@ -46,7 +46,7 @@ def _positive_int(text: str) -> int:
 
 def register(sub: Any) -> None:
     from wallguard.commands.sim import add_model_arguments
-    from wallguard.runtime.operators import SPEC_HELP
+    from wallguard.runtime.help_texts import SPEC_HELP
 
     parser = sub.add_parser(
         "process",

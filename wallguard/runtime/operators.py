@@ -39,6 +39,7 @@ import numpy.typing as npt
 from interfaces.errors import ValidationError, WallGuardError
 from interfaces.scene import Scene
 from interfaces.validation import check_number
+from wallguard.runtime.help_texts import SPEC_HELP
 
 FloatArray = npt.NDArray[np.float64]
 Pose = tuple[float, float, float]
@@ -472,13 +473,8 @@ class KeyboardOperator:
 
 # -- specifications ----------------------------------------------------------------------
 
-SPEC_HELP = (
-    "goal:X,Y[,SPEED] (head for a world point), constant:VX,VY (world frame), "
-    "forward:SPEED (straight ahead in the robot frame), keys[:HOLD_S] (arrow keys held, "
-    "a dead-man input: no key for HOLD_S seconds, default 0.7, and the intent is zero), "
-    "joystick[:DEVICE] (evdev joystick or gamepad: /dev/input/eventN or part of its name), "
-    "scene (the scene's own goal or velocity)"
-)
+# SPEC_HELP (what --nominal accepts) lives in wallguard.runtime.help_texts, which
+# `wallguard --help` imports without numpy.
 
 
 def _numbers(spec: str, body: str, counts: tuple[int, ...]) -> list[float]:
