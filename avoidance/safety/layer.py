@@ -177,6 +177,21 @@ class SafetyLayer:
                 limits.comfort_acceleration,
                 limits.comfort_jerk,
             )
+            previous = _norm(self._v)
+            if previous > SMALL_SPEED:
+                # the output still moves along its old direction while it turns to the new
+                # one: slow for what lies along that one too
+                cap = min(
+                    cap,
+                    speed_cap(
+                        self._v / previous,
+                        free,
+                        normals,
+                        latency,
+                        limits.comfort_acceleration,
+                        limits.comfort_jerk,
+                    ),
+                )
             if cap < speed:
                 target = target * (cap / speed)
                 reason = "stop-distance"
@@ -191,6 +206,14 @@ class SafetyLayer:
         if out_speed > asked and out_speed > before:
             out = out * (max(asked, before) / out_speed)
             accel = (out - self._v) / dt
+        # never a new component against the command (one left from before may brake down)
+        if not settings.yield_ and _norm(command) > SMALL_SPEED:
+            u = command / _norm(command)
+            floor = min(0.0, float(self._v @ u))
+            along = float(out @ u)
+            if along < floor:
+                out = out + (floor - along) * u
+                accel = (out - self._v) / dt
 
         # §1: an emergency stop where the comfortable output cannot stop in time
         emergency = False
@@ -199,10 +222,19 @@ class SafetyLayer:
             direction = out / out_speed
             cap_e = speed_cap(direction, free, normals, latency, limits.emergency_deceleration)
             if out_speed > cap_e + 1e-9:
-                emergency = True
                 reason = "stop-distance"
                 out = self._emergency(direction, out_speed, cap_e, free, normals, latency, dt)
-                accel = np.zeros(2)  # the comfort tracker starts afresh from here
+                accel = (out - self._v) / dt
+                # an emergency is a cut beyond the comfort limits: braking harder than the
+                # comfort acceleration, or changing the acceleration faster than its jerk
+                braking = (_norm(self._v) - _norm(out)) / dt
+                jolt = _norm(accel - self._a) / dt
+                emergency = (
+                    braking > limits.comfort_acceleration + 1e-9
+                    or jolt > limits.comfort_jerk * (1.0 + 1e-9)
+                )
+                if emergency:
+                    accel = np.zeros(2)  # the comfort tracker starts afresh from here
         self._v, self._a = out.copy(), accel
         return SafetyDecision(
             velocity=out,
