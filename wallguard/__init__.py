@@ -17,7 +17,8 @@ never import this package; it sits on top of them. What lives where:
   simulated drives, the Create 2, none), ``operators`` and ``joystick`` (the operator's
   intent X'_e), ``signals`` (every catchable signal stops the robot as Ctrl-C does),
   ``session`` (``--sensor``/``--robot`` specifications assembled into a run), ``stamps``
-  (per-frame latency stamps);
+  (per-frame latency stamps), ``geometry_kernels`` (compiled nearest points and clearances
+  of the scene oracle), ``help_texts`` (option help, importable without numpy);
 * ``evaluation/``: scenario suites, simulated operators, baselines and metrics
   (``wallguard eval``); ``tuning/``: the parameter search over a suite;
 * ``benchmarks/``: one module per ``wallguard bench`` target (printed medians and ratios,
