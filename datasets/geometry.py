@@ -3,6 +3,11 @@ signed clearance between the robot footprint and each obstacle (python-fcl).
 
 Obstacles stand on the floor (z = 0) with constant velocity (zero for static ones).
 The robot footprint is a vertical cylinder of the robot's radius and height.
+
+Drop-offs (:class:`interfaces.scene.Dropoff`) are openings in the floor: their edge is
+the boundary of a rectangle, and the footprint's clearance to one is the signed
+distance from the footprint's circle to that rectangle in the floor plane (negative
+once the footprint reaches over the edge: a wheel would drop).
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ import numpy.typing as npt
 from interfaces.scene import (
     BoxObstacle,
     CircleObstacle,
+    Dropoff,
     MeshObstacle,
     PointObstacle,
     Scene,
@@ -128,6 +134,26 @@ def nearest_point_xy(
     return _mesh_nearest(obstacle, p, t)
 
 
+def dropoff_nearest_point(dropoff: Dropoff, point_xy: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """The point of a drop-off's edge (the opening's boundary) nearest ``point_xy``
+    ((2,) metres, world frame), also from inside the opening: (2,) float64 metres."""
+    p = np.asarray(point_xy, dtype=np.float64).reshape(2)
+    return _box_nearest(dropoff.center, dropoff.size, dropoff.yaw, p)
+
+
+def dropoff_signed_distance(dropoff: Dropoff, point_xy: npt.ArrayLike) -> float:
+    """Signed distance, metres, from ``point_xy`` to a drop-off's opening in the floor
+    plane: positive outside (to the nearest edge point), negative inside (minus the
+    distance to the nearest edge)."""
+    p = np.asarray(point_xy, dtype=np.float64).reshape(2)
+    c, s = math.cos(dropoff.yaw), math.sin(dropoff.yaw)
+    rel = p - np.asarray(dropoff.center, dtype=np.float64)
+    local = np.abs(np.array([c * rel[0] + s * rel[1], -s * rel[0] + c * rel[1]]))
+    q = local - np.asarray(dropoff.size, dtype=np.float64) / 2.0
+    outside = float(np.hypot(*np.maximum(q, 0.0)))
+    return outside + min(float(q.max()), 0.0)
+
+
 def _mesh_model(obstacle: MeshObstacle) -> fcl.BVHModel:
     vertices, triangles = _read_mesh(obstacle.path)
     local = (vertices * obstacle.scale) @ _rot_z(obstacle.yaw).T
@@ -176,7 +202,9 @@ class Clearance:
 
     The footprint is a vertical cylinder (``robot_radius``, ``robot_height``) standing on
     the floor at (x, y). Distances are exact (python-fcl GJK), negative when the
-    footprint penetrates an obstacle (EPA depth).
+    footprint penetrates an obstacle (EPA depth). Drop-offs count too
+    (:meth:`per_dropoff`, exact in the floor plane): :meth:`minimum` is the smaller of
+    both.
     """
 
     def __init__(
@@ -195,6 +223,8 @@ class Clearance:
             obj = fcl.CollisionObject(geometry, fcl.Transform(rotation, np.zeros(3)))
             self._objects.append((obj, obstacle, z, rotation))
         self._request = fcl.DistanceRequest(enable_nearest_points=True, enable_signed_distance=True)
+        self._radius = radius
+        self._dropoffs = scene.dropoffs
 
     def _place(self, x: float, y: float, t: float) -> None:
         self._robot.setTranslation(np.array([x, y, self._robot_height / 2]))
@@ -229,11 +259,40 @@ class Clearance:
             points[k] = a if ra > rb else b
         return distances, points
 
+    def per_dropoff(self, x: float, y: float) -> npt.NDArray[np.float64]:
+        """(J,) float64 metres: signed distance from the footprint at (x, y) to each
+        drop-off's opening (negative once the footprint reaches over its edge)."""
+        return np.array(
+            [dropoff_signed_distance(d, (x, y)) - self._radius for d in self._dropoffs],
+            dtype=np.float64,
+        )
+
+    def dropoff_nearest_points(
+        self, x: float, y: float
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+        """Signed distances (J,) and each drop-off's edge point nearest the footprint
+        (J, 3) float64 metres, world frame (z = 0, the floor's edge)."""
+        points = np.zeros((len(self._dropoffs), 3), dtype=np.float64)
+        for j, d in enumerate(self._dropoffs):
+            points[j, :2] = dropoff_nearest_point(d, (x, y))
+        return self.per_dropoff(x, y), points
+
     def minimum(self, x: float, y: float, t: float = 0.0) -> float:
-        """Signed clearance to the nearest obstacle, metres (inf without obstacles)."""
-        if not self._objects:
-            return math.inf
-        return float(self.per_obstacle(x, y, t).min())
+        """Signed clearance to the nearest obstacle or drop-off, metres (inf without
+        either)."""
+        best = math.inf
+        if self._objects:
+            best = float(self.per_obstacle(x, y, t).min())
+        if self._dropoffs:
+            best = min(best, float(self.per_dropoff(x, y).min()))
+        return best
 
 
-__all__ = ["Clearance", "nearest_point_xy", "obstacle_xy_at", "placed_mesh"]
+__all__ = [
+    "Clearance",
+    "dropoff_nearest_point",
+    "dropoff_signed_distance",
+    "nearest_point_xy",
+    "obstacle_xy_at",
+    "placed_mesh",
+]

@@ -15,6 +15,7 @@ checks that the shipped files equal the generated ones.
 
 from __future__ import annotations
 
+import itertools
 import math
 import sys
 from dataclasses import dataclass
@@ -26,6 +27,7 @@ import numpy.typing as npt
 from interfaces.scene import (
     BoxObstacle,
     CircleObstacle,
+    Dropoff,
     MeshObstacle,
     PointObstacle,
     Scene,
@@ -176,6 +178,102 @@ def floor_mesh(xmin: float, ymin: float, xmax: float, ymax: float) -> Mesh:
     return Mesh(vertices, np.array([[0, 1, 2], [1, 3, 2]], dtype=np.int32))
 
 
+def dropoff_corners(dropoff: Dropoff) -> npt.NDArray[np.float64]:
+    """(4, 2) float64 corners (x, y) of a drop-off's opening, world frame, metres,
+    counter-clockwise seen from above."""
+    hx, hy = dropoff.size[0] / 2, dropoff.size[1] / 2
+    local = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
+    c, s = math.cos(dropoff.yaw), math.sin(dropoff.yaw)
+    return local @ np.array([[c, s], [-s, c]]) + np.asarray(dropoff.center, dtype=np.float64)
+
+
+def _inside_any(x: float, y: float, dropoffs: tuple[Dropoff, ...]) -> bool:
+    for d in dropoffs:
+        c, s = math.cos(d.yaw), math.sin(d.yaw)
+        dx, dy = x - d.center[0], y - d.center[1]
+        if abs(c * dx + s * dy) < d.size[0] / 2 and abs(-s * dx + c * dy) < d.size[1] / 2:
+            return True
+    return False
+
+
+def floor_with_openings(
+    xmin: float, ymin: float, xmax: float, ymax: float, dropoffs: tuple[Dropoff, ...]
+) -> Mesh:
+    """The floor plane z = 0 over the rectangle with the drop-offs' openings cut out
+    exactly, triangles facing up.
+
+    A trapezoidal decomposition: the x coordinates of every corner and of every
+    crossing of two openings' edges cut the floor into vertical slabs; inside a slab no
+    edge ends or crosses another, so the edges are ordered in y and every band between
+    two neighbours is a trapezoid, floor unless its middle lies in an opening.
+    """
+    if not dropoffs:
+        return floor_mesh(xmin, ymin, xmax, ymax)
+    edges: list[tuple[float, float, float, float]] = []  # x0, y0, x1, y1 with x0 < x1
+    xs = {xmin, xmax}
+    for d in dropoffs:
+        corners = dropoff_corners(d)
+        for k in range(4):
+            (ax, ay), (bx, by) = corners[k], corners[(k + 1) % 4]
+            xs.update((float(ax), float(bx)))
+            if ax != bx:
+                edges.append((ax, ay, bx, by) if ax < bx else (bx, by, ax, ay))
+    for i, (ax0, ay0, ax1, ay1) in enumerate(edges):  # crossings of two edges
+        for bx0, by0, bx1, by1 in edges[i + 1 :]:
+            lo, hi = max(ax0, bx0), min(ax1, bx1)
+            if lo >= hi:
+                continue
+            sa = (ay1 - ay0) / (ax1 - ax0)
+            sb = (by1 - by0) / (bx1 - bx0)
+            if sa == sb:
+                continue
+            x = ((by0 - sb * bx0) - (ay0 - sa * ax0)) / (sa - sb)
+            if lo < x < hi:
+                xs.add(x)
+    cuts = sorted(x for x in xs if xmin <= x <= xmax)
+    vertices: list[tuple[float, float, float]] = []
+    triangles: list[tuple[int, int, int]] = []
+    for xl, xr in itertools.pairwise(cuts):
+        if xr - xl <= 0.0:
+            continue
+        xm = 0.5 * (xl + xr)
+        lines = [(ymin, ymin), (ymax, ymax)]  # (y at xl, y at xr)
+        for x0, y0, x1, y1 in edges:
+            if x0 <= xl and xr <= x1:
+                slope = (y1 - y0) / (x1 - x0)
+                lines.append((y0 + slope * (xl - x0), y0 + slope * (xr - x0)))
+        lines.sort(key=lambda ab: ab[0] + ab[1])
+        for (la, lb), (ua, ub) in itertools.pairwise(lines):
+            ym = 0.25 * (la + lb + ua + ub)
+            if ym <= ymin or ym >= ymax or (ua + ub) - (la + lb) <= 1e-12:
+                continue
+            if _inside_any(xm, ym, dropoffs):
+                continue
+            n = len(vertices)
+            vertices += [(xl, la, 0.0), (xr, lb, 0.0), (xr, ub, 0.0), (xl, ua, 0.0)]
+            if lb < ub:
+                triangles.append((n, n + 1, n + 2))
+            if la < ua:
+                triangles.append((n, n + 2, n + 3))
+    return Mesh(np.array(vertices, dtype=np.float64), np.array(triangles, dtype=np.int32))
+
+
+def dropoff_mesh(dropoff: Dropoff) -> Mesh:
+    """The lower level of a drop-off: the opening's rectangle ``depth`` below the floor
+    (facing up) and its four walls from there up to z = 0 (facing into the opening)."""
+    corners = dropoff_corners(dropoff)
+    z = -float(dropoff.depth)
+    bottom = np.column_stack([corners, np.full(4, z)])
+    top = np.column_stack([corners, np.zeros(4)])
+    vertices = np.concatenate([bottom, top])
+    triangles = [[0, 1, 2], [0, 2, 3]]  # bottom, counter-clockwise from above: faces up
+    for k in range(4):
+        k1 = (k + 1) % 4
+        # wall on the edge k -> k1 (counter-clockwise), seen from inside the opening
+        triangles += [[k, 4 + k1, k1], [k, 4 + k, 4 + k1]]
+    return Mesh(vertices, np.array(triangles, dtype=np.int32))
+
+
 def obstacle_mesh(
     obstacle: SceneObstacle, t: float = 0.0, max_sagitta: float = DEFAULT_MAX_SAGITTA
 ) -> Mesh:
@@ -212,6 +310,10 @@ def scene_extent(scene: Scene, t: float = 0.0) -> tuple[float, float, float, flo
         lo, hi = obstacle_mesh(obstacle, t).bounds
         xs.extend((float(lo[0]), float(hi[0])))
         ys.extend((float(lo[1]), float(hi[1])))
+    for dropoff in scene.dropoffs:
+        corners = dropoff_corners(dropoff)
+        xs.extend(corners[:, 0].tolist())
+        ys.extend(corners[:, 1].tolist())
     return min(xs), min(ys), max(xs), max(ys)
 
 

@@ -11,7 +11,9 @@ through ``(u + 0.5, v + 0.5)``, so the renderer hands it ``cx + 0.5, cy + 0.5``.
 are scaled to unit optical z, so the hit distance ``t_hit`` *is* the z-depth.
 
 Every pixel and beam also gets a label (``uint16``): :data:`LABEL_NONE` (nothing hit),
-:data:`LABEL_FLOOR`, or ``LABEL_OBSTACLE0 + k`` for the scene's obstacle ``k``.
+:data:`LABEL_FLOOR`, ``LABEL_OBSTACLE0 + k`` for the scene's obstacle ``k``, or
+``LABEL_DROPOFF0 + j`` for the lower level (bottom and walls) of the scene's drop-off
+``j``; the floor has the drop-offs' openings cut out.
 """
 
 from __future__ import annotations
@@ -25,7 +27,14 @@ import numpy as np
 import numpy.typing as npt
 
 from datasets.errors import RenderError
-from datasets.meshes import DEFAULT_MAX_SAGITTA, Mesh, floor_mesh, obstacle_mesh, scene_extent
+from datasets.meshes import (
+    DEFAULT_MAX_SAGITTA,
+    Mesh,
+    dropoff_mesh,
+    floor_with_openings,
+    obstacle_mesh,
+    scene_extent,
+)
 from interfaces.scene import Scene
 from interfaces.sensor import SensorDescription
 from interfaces.state import RobotState
@@ -36,12 +45,24 @@ LABEL_NONE = 0
 LABEL_FLOOR = 1
 #: Label of obstacle 0; obstacle k has ``LABEL_OBSTACLE0 + k``.
 LABEL_OBSTACLE0 = 2
+#: Label of drop-off 0's lower level; drop-off j has ``LABEL_DROPOFF0 + j`` (so a scene
+#: may have up to 32766 obstacles and 32768 drop-offs).
+LABEL_DROPOFF0 = 0x8000
 
 
 def obstacle_ids(labels: npt.NDArray[np.integer[Any]]) -> npt.NDArray[np.int32]:
-    """Scene obstacle index per pixel / beam from labels; -1 for floor and nothing."""
+    """Scene obstacle index per pixel / beam from labels; -1 for floor, drop-offs and
+    nothing."""
     lab = np.asarray(labels).astype(np.int32)
-    return np.where(lab >= LABEL_OBSTACLE0, lab - LABEL_OBSTACLE0, -1).astype(np.int32)
+    is_obstacle = (lab >= LABEL_OBSTACLE0) & (lab < LABEL_DROPOFF0)
+    return np.where(is_obstacle, lab - LABEL_OBSTACLE0, -1).astype(np.int32)
+
+
+def dropoff_ids(labels: npt.NDArray[np.integer[Any]]) -> npt.NDArray[np.int32]:
+    """Scene drop-off index per pixel / beam (its lower level seen) from labels; -1
+    elsewhere."""
+    lab = np.asarray(labels).astype(np.int32)
+    return np.where(lab >= LABEL_DROPOFF0, lab - LABEL_DROPOFF0, -1).astype(np.int32)
 
 
 def base2world(x: float, y: float, theta: float) -> npt.NDArray[np.float64]:
@@ -157,7 +178,9 @@ class SceneRenderer:
         if scene.floor:
             xmin, ymin, xmax, ymax = scene_extent(scene)
             m = floor_margin
-            self._floor = floor_mesh(xmin - m, ymin - m, xmax + m, ymax + m)
+            self._floor = floor_with_openings(
+                xmin - m, ymin - m, xmax + m, ymax + m, scene.dropoffs
+            )
         self._built_at: float | None = None
         self._raycaster: Any = None
         self._gid_to_label = np.zeros(0, dtype=np.uint16)
@@ -169,6 +192,9 @@ class SceneRenderer:
             items.append((LABEL_FLOOR, self._floor))
         for k, obstacle in enumerate(self.scene.obstacles):
             items.append((LABEL_OBSTACLE0 + k, obstacle_mesh(obstacle, t, self._max_sagitta)))
+        if self._floor is not None:  # without a floor there is nothing to drop from
+            for j, dropoff in enumerate(self.scene.dropoffs):
+                items.append((LABEL_DROPOFF0 + j, dropoff_mesh(dropoff)))
         return items
 
     def _scene_at(self, t: float) -> Any:
@@ -265,6 +291,7 @@ class SceneRenderer:
 
 
 __all__ = [
+    "LABEL_DROPOFF0",
     "LABEL_FLOOR",
     "LABEL_NONE",
     "LABEL_OBSTACLE0",
@@ -273,6 +300,7 @@ __all__ = [
     "SceneRenderer",
     "base2world",
     "body2world",
+    "dropoff_ids",
     "obstacle_ids",
     "optical2world",
 ]

@@ -47,6 +47,16 @@ floor, z up; metres, radians, seconds)::
     scale = 1.0
 
 Every obstacle may also carry ``velocity = [vx, vy]`` (constant, m/s) and ``name``.
+
+Drop-offs (steps down, curbs, stair openings, holes) cut openings into the floor::
+
+    [[dropoffs]]
+    kind = "box"               # the only kind: a rectangle
+    center = [3.0, 0.0]
+    size = [1.0, 2.0]          # full side lengths along the opening's own x, y
+    yaw = 0.0
+    depth = 0.2                # m: the floor is this much lower inside (3.0: a stairwell)
+    name = "step"              # optional
 """
 
 from __future__ import annotations
@@ -62,6 +72,7 @@ from datasets.errors import DatasetError, SceneFileError
 from interfaces.scene import (
     BoxObstacle,
     CircleObstacle,
+    Dropoff,
     MeshObstacle,
     PointObstacle,
     RobotSpec,
@@ -74,7 +85,7 @@ from interfaces.validation import check_number
 SCENES_DIR = Path(__file__).resolve().parent / "scenes"
 
 
-_TOP = {"name", "duration", "dt", "params", "floor", "robot", "obstacles"}
+_TOP = {"name", "duration", "dt", "params", "floor", "robot", "obstacles", "dropoffs"}
 _ROBOT = {
     "x",
     "y",
@@ -96,6 +107,46 @@ _KINDS: dict[str, tuple[set[str], set[str]]] = {
     "box": ({"center", "size"}, {"yaw", "height", "velocity", "name"}),
     "mesh": ({"path"}, {"position", "yaw", "scale", "velocity", "name"}),
 }
+
+
+_DROPOFF_REQUIRED = {"kind", "center", "size", "depth"}
+_DROPOFF_OPTIONAL = {"yaw", "name"}
+#: Deepest drop-off a scene may describe, metres (deeper than any building's stairwell).
+MAX_DROPOFF_DEPTH = 100.0
+
+
+def _dropoff_from_dict(where: str, table: Any) -> Dropoff:
+    """One ``[[dropoffs]]`` table; ``where`` names the file and the table's index."""
+    if not isinstance(table, dict):
+        message = f"{where}: must be a table, got {table!r}"
+        raise SceneFileError(message)
+    _check_fields(where, table, _DROPOFF_REQUIRED | _DROPOFF_OPTIONAL, _DROPOFF_REQUIRED)
+    if table["kind"] != "box":
+        message = f"{where}: field 'kind' must be 'box', got {table['kind']!r}"
+        raise SceneFileError(message)
+    cx, cy = _vec(where, "center", table["center"], 2)
+    raw_size = table["size"]
+    if not isinstance(raw_size, (list, tuple)) or len(raw_size) != 2:
+        message = f"{where}: field 'size' must be a list of 2 lengths > 0, got {raw_size!r}"
+        raise SceneFileError(message)
+    sx, sy = (
+        check_number(f"{where}: field 'size[{i}]'", v, low=0.0, low_open=True, error=SceneFileError)
+        for i, v in enumerate(raw_size)
+    )
+    depth = check_number(
+        f"{where}: field 'depth'",
+        table["depth"],
+        low=0.0,
+        low_open=True,
+        high=MAX_DROPOFF_DEPTH,
+        error=SceneFileError,
+    )
+    yaw = check_number(f"{where}: field 'yaw'", table.get("yaw", 0.0), error=SceneFileError)
+    name = table.get("name", "")
+    if not isinstance(name, str):
+        message = f"{where}: field 'name' must be a string, got {name!r}"
+        raise SceneFileError(message)
+    return Dropoff(center=(cx, cy), size=(sx, sy), depth=depth, yaw=yaw, name=name)
 
 
 def shipped_scene(name: str) -> Path:
@@ -348,6 +399,13 @@ def scene_from_dict(
         _obstacle_from_dict(f"{where} obstacles[{i}]", table, base_dir)
         for i, table in enumerate(raw_obstacles)
     )
+    raw_dropoffs = data.get("dropoffs", [])
+    if not isinstance(raw_dropoffs, list):
+        message = f"{where}: 'dropoffs' must be an array of tables, got {raw_dropoffs!r}"
+        raise SceneFileError(message)
+    dropoffs = tuple(
+        _dropoff_from_dict(f"{where} dropoffs[{i}]", table) for i, table in enumerate(raw_dropoffs)
+    )
     params = data.get("params", "paper-exp1")
     if not isinstance(params, str) or not params:
         message = f"{where}: field 'params' must be a preset name or a file name, got {params!r}"
@@ -384,6 +442,7 @@ def scene_from_dict(
         floor=floor,
         name=name,
         source=where,
+        dropoffs=dropoffs,
     )
 
 
@@ -409,7 +468,7 @@ def scene_to_dict(scene: Scene) -> dict[str, Any]:
                 continue
             entry[key] = list(value) if isinstance(value, tuple) else value
         obstacles.append(entry)
-    return {
+    out: dict[str, Any] = {
         "name": scene.name,
         "duration": scene.duration,
         "dt": scene.dt,
@@ -418,6 +477,19 @@ def scene_to_dict(scene: Scene) -> dict[str, Any]:
         "robot": robot,
         "obstacles": obstacles,
     }
+    if scene.dropoffs:  # left out when there are none: older files stay byte-identical
+        out["dropoffs"] = [
+            {
+                "kind": d.kind,
+                "center": list(d.center),
+                "size": list(d.size),
+                "yaw": d.yaw,
+                "depth": d.depth,
+                "name": d.name,
+            }
+            for d in scene.dropoffs
+        ]
+    return out
 
 
 __all__ = [

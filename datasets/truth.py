@@ -12,6 +12,13 @@ For each scene obstacle, at the frame's time and robot pose:
 * ``n_points``: how many pixels (or beams) of the frame see it (0: not visible);
 * ``velocity``: its ground velocity, m/s, in the base frame's axes.
 
+Each drop-off of the scene (an opening in the floor, :class:`interfaces.scene.Dropoff`)
+is listed the same way under ``dropoffs``, with ``kind = "dropoff"``: ``distance`` is the
+footprint's signed clearance to the opening's edge, ``nearest`` the edge point nearest
+the footprint (z = 0), ``centroid`` and ``extent`` the opening's box from its depth below
+the floor up to the floor (``height`` 0), ``n_points`` the pixels that see its lower
+level, ``id`` the drop-off's index. ``min_distance`` is over obstacles and drop-offs.
+
 The JSON form is one line per frame of ``obstacles.jsonl`` (see :mod:`datasets.tum`);
 each obstacle entry is :meth:`interfaces.obstacle.Obstacle.to_json` plus ``name``,
 ``kind``, ``distance`` and ``nearest_world``.
@@ -27,8 +34,8 @@ import numpy as np
 import numpy.typing as npt
 
 from datasets.errors import RecordingError
-from datasets.meshes import Mesh, obstacle_mesh
-from datasets.render import LABEL_OBSTACLE0
+from datasets.meshes import Mesh, dropoff_corners, obstacle_mesh
+from datasets.render import LABEL_DROPOFF0, LABEL_OBSTACLE0
 from interfaces.obstacle import Obstacle
 from interfaces.scene import (
     BoxObstacle,
@@ -89,21 +96,24 @@ class ObstacleTruth:
 
 @dataclass(frozen=True, slots=True)
 class FrameTruth:
-    """Ground truth of one frame: its index and time, the robot state, the obstacles."""
+    """Ground truth of one frame: its index and time, the robot state, the obstacles
+    and the drop-offs."""
 
     index: int
     timestamp: float
     robot: RobotState
     obstacles: tuple[ObstacleTruth, ...]
+    dropoffs: tuple[ObstacleTruth, ...] = ()
 
     @property
     def min_distance(self) -> float:
-        """The smallest signed clearance, metres (inf without obstacles)."""
-        return min((o.distance for o in self.obstacles), default=math.inf)
+        """The smallest signed clearance to an obstacle or a drop-off's edge, metres
+        (inf without either)."""
+        return min((o.distance for o in self.obstacles + self.dropoffs), default=math.inf)
 
     def to_json(self) -> dict[str, Any]:
         r = self.robot
-        return {
+        out: dict[str, Any] = {
             "index": self.index,
             "timestamp": self.timestamp,
             "robot": {
@@ -115,9 +125,12 @@ class FrameTruth:
                 "vy": r.vy,
                 "omega": r.omega,
             },
-            "min_distance": self.min_distance if self.obstacles else None,
+            "min_distance": self.min_distance if self.obstacles or self.dropoffs else None,
             "obstacles": [o.to_json() for o in self.obstacles],
         }
+        if self.dropoffs:  # left out without drop-offs: older readers see the same lines
+            out["dropoffs"] = [o.to_json() for o in self.dropoffs]
+        return out
 
     @classmethod
     def from_json(cls, data: Any, where: str) -> FrameTruth:
@@ -148,7 +161,17 @@ class FrameTruth:
         obstacles = tuple(
             ObstacleTruth.from_json(e, f"{where} obstacles[{i}]") for i, e in enumerate(entries)
         )
-        return cls(index=index, timestamp=timestamp, robot=robot, obstacles=obstacles)
+        dropoff_entries = data.get("dropoffs", [])  # absent in files written before drop-offs
+        if not isinstance(dropoff_entries, list):
+            message = f"{where}: 'dropoffs' must be a list, got {dropoff_entries!r}"
+            raise RecordingError(message)
+        dropoffs = tuple(
+            ObstacleTruth.from_json(e, f"{where} dropoffs[{i}]")
+            for i, e in enumerate(dropoff_entries)
+        )
+        return cls(
+            index=index, timestamp=timestamp, robot=robot, obstacles=obstacles, dropoffs=dropoffs
+        )
 
 
 class GroundTruth:
@@ -187,9 +210,12 @@ class GroundTruth:
         world2base_r = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
         origin = np.array([state.x, state.y, 0.0])
         counts = np.zeros(len(self.scene.obstacles) + LABEL_OBSTACLE0, dtype=np.int64)
+        dropoff_counts = np.zeros(len(self.scene.dropoffs), dtype=np.int64)
         if labels is not None:
             flat = np.asarray(labels).ravel().astype(np.int64)
-            counts = np.bincount(flat, minlength=len(counts))
+            counts = np.bincount(flat[flat < LABEL_DROPOFF0], minlength=len(counts))
+            lower = flat[flat >= LABEL_DROPOFF0] - LABEL_DROPOFF0
+            dropoff_counts = np.bincount(lower, minlength=len(self.scene.dropoffs))
         for k, obstacle in enumerate(self.scene.obstacles):
             if isinstance(obstacle, (CircleObstacle, PointObstacle)):
                 # exact: a vertical cylinder's box is the same in any heading
@@ -226,7 +252,51 @@ class GroundTruth:
                     nearest_world=(float(points[k][0]), float(points[k][1]), float(points[k][2])),
                 )
             )
-        return FrameTruth(index=index, timestamp=t, robot=state, obstacles=tuple(obstacles))
+        dropoffs = self._dropoffs(state, world2base_r, origin, dropoff_counts)
+        return FrameTruth(
+            index=index,
+            timestamp=t,
+            robot=state,
+            obstacles=tuple(obstacles),
+            dropoffs=dropoffs,
+        )
+
+    def _dropoffs(
+        self,
+        state: RobotState,
+        world2base_r: npt.NDArray[np.float64],
+        origin: npt.NDArray[np.float64],
+        counts: npt.NDArray[np.int64],
+    ) -> tuple[ObstacleTruth, ...]:
+        if not self.scene.dropoffs:
+            return ()
+        distances, points = self._clearance.dropoff_nearest_points(state.x, state.y)
+        out = []
+        for j, dropoff in enumerate(self.scene.dropoffs):
+            corners = np.column_stack([dropoff_corners(dropoff), np.zeros(4)])
+            corners_base = (corners - origin) @ world2base_r.T
+            lo, hi = corners_base.min(axis=0), corners_base.max(axis=0)
+            lo[2], hi[2] = -dropoff.depth, 0.0
+            centroid, extent = (lo + hi) / 2, hi - lo
+            nearest_base = world2base_r @ (points[j] - origin)
+            model_obstacle = Obstacle(
+                id=j,
+                nearest=(float(nearest_base[0]), float(nearest_base[1])),
+                centroid=(float(centroid[0]), float(centroid[1]), float(centroid[2])),
+                extent=(float(extent[0]), float(extent[1]), float(extent[2])),
+                height=0.0,
+                n_points=int(counts[j]) if j < len(counts) else 0,
+            )
+            out.append(
+                ObstacleTruth(
+                    obstacle=model_obstacle,
+                    name=dropoff.name,
+                    kind="dropoff",
+                    distance=float(distances[j]),
+                    nearest_world=(float(points[j][0]), float(points[j][1]), 0.0),
+                )
+            )
+        return tuple(out)
 
 
 __all__ = ["FrameTruth", "GroundTruth", "ObstacleTruth"]

@@ -98,6 +98,27 @@ class MeshObstacle:
 
 SceneObstacle = PointObstacle | CircleObstacle | BoxObstacle | MeshObstacle
 
+DropoffKind = Literal["box"]
+
+
+@dataclass(frozen=True, slots=True)
+class Dropoff:
+    """A region where the floor is lower: a step down, a curb, a stair opening, a hole.
+
+    The floor plane z = 0 has an opening over the rectangle ``size`` (sx, sy) full
+    sides about ``center`` (x, y), turned by ``yaw``; inside it the floor lies ``depth``
+    metres lower (a large depth is a stairwell). The opening's boundary is the edge a
+    wheel must not cross: the oracle and the clearance treat the region as an obstacle
+    whose footprint is the rectangle.
+    """
+
+    center: tuple[float, float]
+    size: tuple[float, float]
+    depth: float
+    yaw: float = 0.0
+    kind: DropoffKind = "box"
+    name: str = ""
+
 
 @dataclass(frozen=True, slots=True)
 class Scene:
@@ -111,6 +132,8 @@ class Scene:
         params: an impedance parameter preset name (``paper-exp1``) or an absolute path
             to a parameter TOML file.
         floor: whether the renderer draws a floor plane at z = 0.
+        dropoffs: regions where the floor is lower (steps, curbs, stair openings), in
+            file order; the floor has openings there (drawn only with ``floor``).
         name: the scene's name (defaults to the file stem).
         source: the file the scene came from ("" when built in code).
     """
@@ -123,3 +146,4 @@ class Scene:
     floor: bool = True
     name: str = ""
     source: str = ""
+    dropoffs: tuple[Dropoff, ...] = ()

@@ -41,6 +41,26 @@ Parameter file (TOML; every field optional, defaults shown)::
     max_dt = 1.0               # s; a longer gap between frames restarts all tracks
     memory_s = 3.0             # s, a confirmed track out of the sensor's view is kept this long (0: off)
     memory_decay_s = 0.5       # s, time constant of a remembered track's velocity decay to zero
+
+    [dropoffs]                 # steps down, curbs, stair openings (perception.dropoffs)
+    enabled = true
+    min_drop = 0.05            # m: a return this far below the floor is the lower level
+    max_range = 3.0            # m from the robot centre: the near field searched
+    max_incidence = 1.22       # rad: a ray returning nothing counts only if it meets the floor this steeply
+    stride = 0                 # pixel stride (0: about 160 columns sampled)
+    block = 4                  # samples per side of the image blocks judged together
+    min_cell_points = 4        # evidence samples per drop-off block
+    min_fraction = 0.6         # share of a block's samples that must be evidence
+    min_cluster_points = 16    # evidence samples per drop-off
+    min_extent = 0.08          # m, a drop-off spans at least this in x or y
+    max_walk = 2               # unknown samples crossed when bounding the edge towards the robot
+
+    [hazards]                  # unconfirmed detections that may brake (perception.hazards)
+    enabled = true
+    min_points = 40            # points a detection needs
+    min_extent = 0.05          # m, its largest side
+    min_cell_density = 3.0     # mean points per ground-plane cell
+    max_range = 5.0            # m from the robot centre
 """
 
 from __future__ import annotations
@@ -52,7 +72,9 @@ from pathlib import Path
 from typing import Any, Literal
 
 from interfaces.validation import check_integer, check_number
+from perception.dropoffs import DropoffParams
 from perception.errors import ParameterError
+from perception.hazards import HazardParams
 
 Connectivity = Literal[4, 8]
 
@@ -171,6 +193,8 @@ class PerceptionParams:
     threads: int = 1
     ground: GroundParams = field(default_factory=GroundParams)
     tracking: TrackingParams = field(default_factory=TrackingParams)
+    dropoffs: DropoffParams = field(default_factory=DropoffParams)
+    hazards: HazardParams = field(default_factory=HazardParams)
 
     def __post_init__(self) -> None:
         w = "PerceptionParams"
@@ -199,6 +223,11 @@ class PerceptionParams:
         if not isinstance(self.tracking, TrackingParams):
             message = f"{w}.tracking must be a TrackingParams, got {type(self.tracking).__name__}"
             raise ParameterError(message)
+        for name, kind in (("dropoffs", DropoffParams), ("hazards", HazardParams)):
+            if not isinstance(getattr(self, name), kind):
+                got = type(getattr(self, name)).__name__
+                message = f"{w}.{name} must be a {kind.__name__}, got {got}"
+                raise ParameterError(message)
 
     # -- TOML -------------------------------------------------------------------------
 
@@ -217,8 +246,14 @@ class PerceptionParams:
                 f"{where}: unknown field(s) {sorted(unknown)!r}; expected some of {sorted(top)!r}"
             )
             raise ParameterError(message)
-        kwargs: dict[str, Any] = {k: v for k, v in data.items() if k not in ("ground", "tracking")}
-        for key, sub in (("ground", GroundParams), ("tracking", TrackingParams)):
+        tables: tuple[tuple[str, Any], ...] = (
+            ("ground", GroundParams),
+            ("tracking", TrackingParams),
+            ("dropoffs", DropoffParams),
+            ("hazards", HazardParams),
+        )
+        kwargs: dict[str, Any] = {k: v for k, v in data.items() if k not in dict(tables)}
+        for key, sub in tables:
             if key in data:
                 table = data[key]
                 if not isinstance(table, dict):
@@ -262,8 +297,9 @@ class PerceptionParams:
         out: dict[str, Any] = {
             f.name: getattr(self, f.name)
             for f in fields(self)
-            if f.name not in ("ground", "tracking")
+            if f.name not in ("ground", "tracking", "dropoffs", "hazards")
         }
-        out["ground"] = {f.name: getattr(self.ground, f.name) for f in fields(self.ground)}
-        out["tracking"] = {f.name: getattr(self.tracking, f.name) for f in fields(self.tracking)}
+        for name in ("ground", "tracking", "dropoffs", "hazards"):
+            table = getattr(self, name)
+            out[name] = {f.name: getattr(table, f.name) for f in fields(table)}
         return out

@@ -24,13 +24,19 @@ Stages (``PerceptionResult.timings`` keys, seconds, measured with ``time.perf_co
 
 For clouds, ``deproject`` covers range limits, transform, band and binning in one pass and
 ``voxel`` is empty; for scans likewise, after turning ranges into points.
+
+Depth images are also searched for drop-offs (:mod:`perception.dropoffs`; timed in
+``cluster``), tracked by a tracker of their own and reported among the obstacles
+(``PerceptionResult.dropoffs`` holds their ids); every frame's unconfirmed detections
+that pass a noise gate are ``PerceptionResult.hazards`` (:mod:`perception.hazards`;
+timed in ``track``).
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import numba
@@ -42,10 +48,12 @@ from interfaces.obstacle import Obstacle
 from interfaces.sensor import OPTICAL2BODY, SensorDescription
 from perception import grid as grid_mod
 from perception.camera import check_depth, check_intrinsics_fit, rays_for
-from perception.clusters import Clusters, cluster
+from perception.clusters import CELLS, Clusters, cluster, obstacle_from_geometry
+from perception.dropoffs import DropoffDetector
 from perception.errors import FrameError
 from perception.grid import GridSpec
 from perception.ground import GroundEstimator, GroundStatus
+from perception.hazards import hazards_of
 from perception.mount import BASE_FLOOR, Plane, level_transform, stated_body2base
 from perception.params import PerceptionParams
 from perception.scan import scan_points
@@ -53,6 +61,8 @@ from perception.tracking import Tracker
 from perception.visibility import CameraView, RangeView, ScanView, View
 
 STAGES = ("ground", "deproject", "voxel", "cluster", "track")
+#: Drop-off obstacles have ids from here on (track ids start at 1 and stay far below).
+DROPOFF_ID_OFFSET = 1_000_000_000
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -108,6 +118,12 @@ class PerceptionResult:
         remembered: ids of the obstacles reported from memory: confirmed tracks out of
             the sensor's view this frame, not detected (``tracking.memory_s``;
             :mod:`perception.tracking`); they have ``n_points = 0``.
+        hazards: this frame's detections (obstacles and drop-offs) that are not
+            confirmed yet but passed the noise gate (:mod:`perception.hazards`), base
+            frame, nearest first, velocity 0: what a braking rule may act on at once.
+        dropoffs: ids of the obstacles that are drop-off edges (confirmed drop-off
+            tracks, :mod:`perception.dropoffs`; ids from :data:`DROPOFF_ID_OFFSET`).
+        dropoff_detections: this frame's drop-off detections before tracking.
     """
 
     obstacles: tuple[Obstacle, ...]
@@ -122,6 +138,9 @@ class PerceptionResult:
     n_obstacle_points: int
     _lazy: _LazyPoints = field(repr=False)
     remembered: tuple[int, ...] = ()
+    hazards: tuple[Obstacle, ...] = ()
+    dropoffs: tuple[int, ...] = ()
+    dropoff_detections: tuple[Obstacle, ...] = ()
 
     @property
     def detections(self) -> tuple[Obstacle, ...]:
@@ -140,6 +159,12 @@ class PerceptionResult:
         """(N,) int32 index into :attr:`detections` of each point of :attr:`points_base`,
         -1 for floor, overhead and unsupported points."""
         return self._lazy.get()[1]
+
+
+def _dropoff_obstacles(geometry: npt.NDArray[np.float64] | None) -> tuple[Obstacle, ...]:
+    if geometry is None or geometry.shape[0] == 0:
+        return ()
+    return tuple(obstacle_from_geometry(i, row) for i, row in enumerate(geometry))
 
 
 def _labels_of_keys(keys: npt.NDArray[np.int32], clusters: Clusters) -> npt.NDArray[np.int32]:
@@ -199,6 +224,10 @@ def warm_up() -> float:
     g[0, 9] = 1.0
     for t in (0.0, 0.1):
         tracker.update_geometry(g, t)
+    m_down = np.ascontiguousarray(
+        [[0.0, 0.0, 1.0, 0.0], [-1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, 0.5]], dtype=np.float32
+    )
+    DropoffDetector().detect(depth, 1e-3, 0.1, 10.0, rays.ray_x, rays.ray_y, m_down)
     _WARM = True
     return time.perf_counter() - started
 
@@ -231,6 +260,13 @@ class Pipeline:
         self._auto = sensor.ground == "auto" and sensor.kind != "scan"
         self._ground = GroundEstimator(sensor, self.params.ground) if self._auto else None
         self.tracker = Tracker(self.params.tracking)
+        # drop-offs do not move: a (nearly) static model, so a coasting edge stays put
+        self.dropoff_tracker = Tracker(
+            replace(self.params.tracking, accel_sigma=1e-3, initial_velocity_sigma=1e-3)
+        )
+        self._dropoffs: DropoffDetector | None = None
+        if sensor.kind == "depth" and self.params.dropoffs.enabled:
+            self._dropoffs = DropoffDetector(self.params.dropoffs)
         self._grid_cache: dict[bytes, GridSpec] = {}
         self._geometry_cache: dict[tuple[Plane | None, str], _Geometry] = {}
         self._buffers: dict[str, npt.NDArray[Any]] = {}
@@ -247,6 +283,7 @@ class Pipeline:
         if self._ground is not None:
             self._ground.reset()
         self.tracker.reset()
+        self.dropoff_tracker.reset()
 
     # -- public ------------------------------------------------------------------------
 
@@ -331,9 +368,33 @@ class Pipeline:
         n_candidates: int,
         lazy: _LazyPoints,
         view: View | None,
+        dropoff_geometry: npt.NDArray[np.float64] | None = None,
     ) -> PerceptionResult:
         timestamp = float(frame.timestamp)
         obstacles = self.tracker.update_geometry(clusters.geometry, timestamp, base_motion, view)
+        remembered = self.tracker.remembered_ids
+        tracks = obstacles
+        dropoff_tracks: tuple[Obstacle, ...] = ()
+        if dropoff_geometry is not None or self.dropoff_tracker.n_tracks:
+            found = dropoff_geometry if dropoff_geometry is not None else np.zeros((0, 10))
+            dropoff_tracks = self.dropoff_tracker.update_geometry(
+                found, timestamp, base_motion, view
+            )
+        if dropoff_tracks:
+            # a drop-off never moves: its velocity is zero whatever its centroid did
+            edges = tuple(
+                replace(o, id=DROPOFF_ID_OFFSET + o.id, velocity=(0.0, 0.0)) for o in dropoff_tracks
+            )
+            obstacles = tuple(sorted(obstacles + edges, key=lambda o: math.hypot(*o.nearest)))
+            remembered += tuple(DROPOFF_ID_OFFSET + i for i in self.dropoff_tracker.remembered_ids)
+        hazards = hazards_of(
+            clusters.geometry,
+            clusters.table[:, CELLS],
+            tracks,
+            self.params.hazards,
+            dropoff_geometry,
+            dropoff_tracks,
+        )
         marks.append(time.perf_counter_ns())
         timings = {name: (marks[i + 1] - marks[i]) * 1e-9 for i, name in enumerate(STAGES)}
         timings["total"] = (marks[-1] - marks[0]) * 1e-9
@@ -349,7 +410,10 @@ class Pipeline:
             n_valid=n_valid,
             n_obstacle_points=n_candidates,
             _lazy=lazy,
-            remembered=self.tracker.remembered_ids,
+            remembered=remembered,
+            hazards=hazards,
+            dropoffs=tuple(DROPOFF_ID_OFFSET + o.id for o in dropoff_tracks),
+            dropoff_detections=_dropoff_obstacles(dropoff_geometry),
         )
 
     def _bin_buffers(
@@ -450,6 +514,11 @@ class Pipeline:
             min_cell_points=p.min_cell_points,
             min_cluster_points=p.min_cluster_points,
         )
+        dropoff_geometry = None
+        if self._dropoffs is not None and status != "none":
+            dropoff_geometry = self._dropoffs.detect(
+                view, inv_scale, zmin, zmax, rays.ray_x, rays.ray_y, m
+            )
         marks.append(time.perf_counter_ns())
 
         def compute() -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int32]]:
@@ -479,6 +548,7 @@ class Pipeline:
             int(n),
             _LazyPoints(compute),
             geo.view,
+            dropoff_geometry,
         )
 
     def _depth_geometry(self, plane: Plane | None, status: GroundStatus, rays: Any) -> _Geometry:
