@@ -200,9 +200,10 @@ def plot_trajectories(
         ax.set_title(f"{family}: {scenario}", fontsize=9)
         ax.set_aspect("equal")
         ax.autoscale_view()
-    axes.ravel()[0].legend(fontsize=7, loc="best")
+    handles, labels = axes.ravel()[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=max(1, len(labels)), fontsize=8)
     fig.suptitle(f"trajectories, operator {operator} (x: contact)")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, 0.05, 1.0, 1.0))
     path = out_dir / "trajectories.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
