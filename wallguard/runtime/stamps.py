@@ -15,23 +15,28 @@ latencies that matter for a robot that must stop in time:
 Stage timestamps are the perception's own per-stage durations accumulated from the
 moment perception started, so that the stage stamps and the measured end of perception
 agree (the remainder, if any, is perception's overhead between stages).
+
+This module is on the loop's per-frame path and is imported without numpy (the
+percentile helpers import it when called): building a :class:`FrameTimes` costs a few
+microseconds, and a frame without perception timings (the simulator's oracle) skips
+the stage loop.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-
-import numpy as np
-import numpy.typing as npt
+from typing import TYPE_CHECKING
 
 from interfaces.errors import ValidationError
-from perception.pipeline import STAGES as PIPELINE_STAGES
+from interfaces.stages import STAGES
 
-#: The perception stages, in pipeline order (``perception.Pipeline`` timings keys).
-STAGES: tuple[str, ...] = tuple(PIPELINE_STAGES)
+if TYPE_CHECKING:
+    import numpy as np
+    import numpy.typing as npt
+
+_N_STAGES = len(STAGES)
 
 #: Durations derived from a :class:`FrameTimes`, milliseconds (``latency.csv`` columns).
 DURATIONS: tuple[str, ...] = (
@@ -72,25 +77,36 @@ class FrameTimes:
     command: float
 
     def __post_init__(self) -> None:
-        if len(self.stages) != len(STAGES):
+        stages = self.stages
+        if len(stages) != _N_STAGES:
             message = (
-                f"FrameTimes.stages must have {len(STAGES)} entries ({', '.join(STAGES)}), "
-                f"got {len(self.stages)}"
+                f"FrameTimes.stages must have {_N_STAGES} entries ({', '.join(STAGES)}), "
+                f"got {len(stages)}"
             )
             raise ValidationError(message)
-        order = (
-            self.arrival,
+        # one pass over the stamps in order (a NaN fails every comparison: refused too)
+        previous = self.arrival
+        for stamp in (
             self.perception_start,
-            *self.stages,
+            *stages,
             self.perception_end,
             self.force,
             self.command,
-        )
-        if any(b < a - 1e-9 for a, b in itertools.pairwise(order)):
-            message = (
-                f"FrameTimes of frame {self.frame}: timestamps must not decrease, got {order!r}"
-            )
-            raise ValidationError(message)
+        ):
+            if not stamp >= previous - 1e-9:
+                order = (
+                    self.arrival,
+                    self.perception_start,
+                    *stages,
+                    self.perception_end,
+                    self.force,
+                    self.command,
+                )
+                message = (
+                    f"FrameTimes of frame {self.frame}: timestamps must not decrease, got {order!r}"
+                )
+                raise ValidationError(message)
+            previous = stamp
 
     @classmethod
     def from_timings(
@@ -108,28 +124,34 @@ class FrameTimes:
         """Build from perception's per-stage durations (seconds; missing stages count 0).
 
         The stage stamps are ``perception_start`` plus the running sum of the durations,
-        capped at ``perception_end``.
+        capped at ``perception_end``. Without timings (a perceiver that has no stages,
+        the oracle) every stage stamp is ``perception_start``.
         """
-        stamps: list[float] = []
-        t = perception_start
-        for name in STAGES:
-            duration = float(timings.get(name, 0.0))
-            if not (math.isfinite(duration) and duration >= 0.0):
-                message = (
-                    f"perception timing {name!r} must be a finite number >= 0 s, got {duration!r}"
-                )
-                raise ValidationError(message)
-            t = min(t + duration, perception_end)
-            stamps.append(t)
+        if not timings:
+            stages: tuple[float, ...] = (perception_start,) * _N_STAGES
+        else:
+            stamps: list[float] = []
+            t = perception_start
+            for name in STAGES:
+                duration = float(timings.get(name, 0.0))
+                if not (math.isfinite(duration) and duration >= 0.0):
+                    message = (
+                        f"perception timing {name!r} must be a finite number >= 0 s, "
+                        f"got {duration!r}"
+                    )
+                    raise ValidationError(message)
+                t = min(t + duration, perception_end)
+                stamps.append(t)
+            stages = tuple(stamps)
         return cls(
-            frame=frame,
-            timestamp=timestamp,
-            arrival=arrival,
-            perception_start=perception_start,
-            stages=tuple(stamps),
-            perception_end=perception_end,
-            force=force,
-            command=command,
+            frame,
+            timestamp,
+            arrival,
+            perception_start,
+            stages,
+            perception_end,
+            force,
+            command,
         )
 
     def durations_ms(self) -> dict[str, float]:
@@ -180,6 +202,8 @@ def csv_row(times: FrameTimes, origin: float) -> list[str]:
 
 def percentiles(values_ms: npt.ArrayLike) -> dict[str, float]:
     """``{"p50", "p95", "p99", "max", "n"}`` of durations in milliseconds (NaN when empty)."""
+    import numpy as np
+
     values = np.asarray(values_ms, dtype=np.float64).reshape(-1)
     if values.size == 0:
         nan = float("nan")
@@ -196,6 +220,8 @@ def percentiles(values_ms: npt.ArrayLike) -> dict[str, float]:
 
 def duration_table(frames: Iterable[FrameTimes]) -> dict[str, npt.NDArray[np.float64]]:
     """Each of :data:`DURATIONS` over the frames, (N,) float64 milliseconds."""
+    import numpy as np
+
     rows = [f.durations_ms() for f in frames]
     return {name: np.array([r[name] for r in rows], dtype=np.float64) for name in DURATIONS}
 
