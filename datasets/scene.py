@@ -22,6 +22,7 @@ floor, z up; metres, radians, seconds)::
     goal_tolerance = 0.1
     max_speed = 1.0            # the robot's speed limit, m/s
     wheel_base = 0.235
+    profile = "create2"        # robot profile: create2 (default), wheelchair, paper, or a TOML file
 
     [[obstacles]]
     kind = "point"             # a point; rendered as a thin pole
@@ -64,7 +65,7 @@ from __future__ import annotations
 import json
 import math
 import tomllib
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -99,6 +100,7 @@ _ROBOT = {
     "goal_tolerance",
     "max_speed",
     "wheel_base",
+    "profile",
 }
 _KINDS: dict[str, tuple[set[str], set[str]]] = {
     # kind: (required fields, optional fields)
@@ -284,7 +286,21 @@ def _robot_from_dict(where: str, table: Any) -> RobotSpec:
         wheel_base=_num(
             w, "wheel_base", table.get("wheel_base", 0.235), positive=True, limit=MAX_ROBOT_SIZE
         ),
+        profile=_profile(w, table.get("profile")),
     )
+
+
+def _profile(where: str, value: Any) -> str | None:
+    """The ``[robot] profile`` key: a profile name or a .toml file (None: absent)."""
+    if value is None:
+        return None
+    if not isinstance(value, str) or not value.strip():
+        message = (
+            f"{where}: field 'profile' must be a robot profile name (create2, wheelchair, "
+            f"paper) or a .toml file, got {value!r}"
+        )
+        raise SceneFileError(message)
+    return value
 
 
 def _obstacle_from_dict(where: str, table: Any, base_dir: Path | None) -> SceneObstacle:
@@ -412,6 +428,13 @@ def scene_from_dict(
         raise SceneFileError(message)
     if params.endswith(".toml") and base_dir is not None and not Path(params).is_absolute():
         params = str((base_dir / params).resolve())
+    if (
+        robot.profile is not None
+        and robot.profile.endswith(".toml")
+        and base_dir is not None
+        and not Path(robot.profile).is_absolute()
+    ):
+        robot = replace(robot, profile=str((base_dir / robot.profile).resolve()))
     floor = data.get("floor", True)
     if not isinstance(floor, bool):
         message = f"{where}: field 'floor' must be true or false, got {floor!r}"

@@ -28,6 +28,8 @@ class RobotSpec:
         goal_tolerance: the goal counts as reached within this distance, metres.
         max_speed: the robot's speed limit, m/s (Create 2: 0.5; the paper's exp. 1 runs at 0.6).
         wheel_base: distance between the wheels, metres (differential drive).
+        profile: the robot profile (``avoidance.safety``: a shipped name or an absolute
+            path to a profile TOML file); None: ``create2``.
     """
 
     x: float = 0.0
@@ -42,6 +44,7 @@ class RobotSpec:
     goal_tolerance: float = 0.1
     max_speed: float = 1.0
     wheel_base: float = 0.235
+    profile: str | None = None
 
 
 @dataclass(frozen=True, slots=True)

@@ -169,6 +169,8 @@ class Tracker:
         pose: tuple[float, float, float],
         target_velocity: tuple[float, float],
         dt: float,
+        *,
+        max_angular_speed: float = math.inf,
     ) -> tuple[float, float]:
         """Wheel speeds (v_left, v_right), m/s, that steer toward the velocity's target point.
 
@@ -177,6 +179,9 @@ class Tracker:
             target_velocity: (vx, vy), m/s, world frame: the model's corrected velocity.
             dt: seconds since the previous call (> 0), for the bearing rate and the
                 acceleration limit.
+            max_angular_speed: rad/s (>= 0, inf: none): the steering term is cut so that
+                the yaw rate (v_R - v_L) / wheel_base stays within it (the safety layer's
+                turning bound: a footprint's corners sweep while it turns).
         """
         p = self.params
         if not (math.isfinite(dt) and dt > 0):
@@ -215,6 +220,14 @@ class Tracker:
         steer = p.k_t * bearing + p.k_td * bearing_rate  # eq. 13
         if p.steer_speed > 0.0:
             steer *= min(1.0, speed / p.steer_speed)
+        if not max_angular_speed >= 0.0:
+            message = (
+                "Tracker.wheel_speeds: max_angular_speed must be >= 0 rad/s (inf: no limit), "
+                f"got {max_angular_speed!r}"
+            )
+            raise ParameterError(message)
+        most = max_angular_speed * p.wheel_base / 2.0  # |v_R - v_L| = 2 |dv|
+        steer = min(max(steer, -most), most)
         forward = p.k_v * distance
         v_left = forward - steer  # eq. 11, theta_T counter-clockwise (see module docstring)
         v_right = forward + steer  # eq. 12

@@ -17,6 +17,8 @@ from wallguard.sim import REST_SPEED, RobotKind, SimulationResult, simulate
 PAPER_EXP2_STOP_TIME_S = 9.4
 
 EXPERIMENTS = {"exp1": "paper_exp1", "exp2": "paper_exp2"}
+#: The robot profile of the paper's experiments (``avoidance/profiles/paper.toml``).
+PAPER_PROFILE = "paper"
 
 
 @dataclass(frozen=True, slots=True)
@@ -39,7 +41,8 @@ def experiment(
     params = resolve_params(scene.params)
     if b_e is not None:
         params = params.with_robot_damping(b_e)
-    return scene, params, simulate(scene, params, robot=robot)
+    # the paper's point mass: the model alone, no safety layer and no limits
+    return scene, params, simulate(scene, params, robot=robot, profile=PAPER_PROFILE)
 
 
 def claims(which: str, result: SimulationResult) -> list[Claim]:

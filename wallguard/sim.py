@@ -7,8 +7,12 @@ by sub-step) or a kinematic differential drive (:class:`~wallguard.runtime.
 robot_backends.SimRobot`) whose wheel speeds come from the paper's tracker (eqs. 11-13).
 Obstacles are exact (:class:`~wallguard.runtime.perceivers.OraclePerceiver`: each
 obstacle's point nearest the robot centre) unless the caller plugs in an obstacle source
-(the rendered depth camera, perceived). An optional velocity guard (the safety layer)
-acts between the model and the robot exactly as it does live and offline.
+(the rendered depth camera, perceived). The run's robot profile (``profile=``, else the
+scene's ``[robot] profile``, else ``create2``) sets its avoidance exactly as it does live
+and offline (:func:`wallguard.runtime.guarding.guarding_for`): the operator's command
+clipped to the profile's speed, the model's walls measured from the footprint, the safety
+layer after the model (none with the ``paper`` profile: the model alone), the tracker's
+limits.
 
 Per control period (the scene's ``dt`` by default) the loop perceives once and steps the
 model in sub-steps of ``integration_step`` (1 ms: far below the ~0.8 s period of the
@@ -33,6 +37,7 @@ from interfaces.scene import Scene
 from wallguard.files import write_atomic, write_json_atomic
 
 if TYPE_CHECKING:
+    from avoidance.safety import RobotProfile
     from avoidance.safety.contract import VelocityGuard
     from wallguard.runtime.loop import Tick
 
@@ -170,6 +175,7 @@ def simulate(
     stop_at_goal: bool = True,
     guard: VelocityGuard | None = None,
     duration: float | None = None,
+    profile: RobotProfile | str | None = None,
 ) -> SimulationResult:
     """Run the scene in closed loop through the one loop and return its trajectory and
     metrics.
@@ -182,11 +188,20 @@ def simulate(
             trajectory row); default the scene's ``dt``. Between frames the last
             obstacle positions move at their velocities.
         stop_at_goal: end the run when the goal is reached (goal mode).
-        guard: the velocity guard between the model and the robot (None: none).
+        guard: a velocity guard to use instead of the profile's safety layer (None:
+            the profile's, which is none with the layer off).
         duration: simulated seconds (default the scene's).
+        profile: the robot profile (a profile, a shipped name or a TOML file); None: the
+            scene's ``[robot] profile``, else ``create2``. ``"paper"`` is the model alone.
     """
     from interfaces.validation import check_number
     from wallguard.runtime.frame_sources import TickFrames
+    from wallguard.runtime.guarding import (
+        OutlinePerceiver,
+        guarding_for,
+        needs_outline,
+        resolve_profile,
+    )
     from wallguard.runtime.loop import Loop, LoopParams, run_virtual
     from wallguard.runtime.operators import scene_operator
     from wallguard.runtime.perceivers import OraclePerceiver
@@ -202,8 +217,16 @@ def simulate(
         message = f"simulate: robot must be 'pointmass' or 'diffdrive', got {robot!r}"
         raise ValueError(message)
     run_for = scene.duration if duration is None else duration
-    limit = speed_limit(scene, robot)
     r = scene.robot
+    chosen = resolve_profile(profile, scene)
+    guarding = guarding_for(
+        chosen,
+        speed_limit=speed_limit(scene, robot),
+        wheel_base=r.wheel_base if robot == "diffdrive" else None,
+    )
+    limit = guarding.speed_limit
+    if guard is None:
+        guard = guarding.guard
     start = (r.x, r.y, r.theta)
     operator: Any = scene_operator(scene)
     if not stop_at_goal:
@@ -215,21 +238,19 @@ def simulate(
         v0 = requested * min(1.0, limit / max(float(np.hypot(*requested)), 1e-12))
         backend = PointMassRobot(start, (float(v0[0]), float(v0[1])), log=True)
     else:
-        from robot.diffdrive import DiffDriveParams
-
         # the differential drive starts at rest and accelerates within its wheel limits
+        # (the tracker's: with the layer on, braking as hard as the profile's emergency)
         v0 = np.zeros(2)
-        backend = SimRobot(start, DiffDriveParams(wheel_base=r.wheel_base, max_wheel_speed=limit))
-    tracker = None
-    if robot == "diffdrive":
-        from robot.tracker import TrackerParams
-
-        tracker = TrackerParams(wheel_base=r.wheel_base, max_wheel_speed=limit)
+        assert guarding.tracker is not None
+        backend = SimRobot(start, guarding.tracker.drive_params())
+    tracker = guarding.tracker
     perceiver: Any = (
         OraclePerceiver(scene, backend.true_pose)
         if obstacles is None
         else SourcePerceiver(obstacles, backend.true_pose)
     )
+    if obstacles is None and guard is not None and needs_outline(chosen, scene):
+        perceiver = OutlinePerceiver(perceiver, scene, backend.true_pose)
     settings = LoopParams(
         speed_limit=limit,
         frame_period=period,
@@ -246,6 +267,7 @@ def simulate(
         substep=min(step, period),
         guard=guard,
         virtual_time=True,
+        model_points=guarding.model_points,
     )
     loop.controller.reset(v0)
     if guard is not None:
@@ -273,6 +295,11 @@ def simulate(
     reached, time_to_goal = goal_reached(scene, trajectory)
     if time_to_goal is not None and stop_at_goal:
         trajectory = trajectory[trajectory[:, 0] <= time_to_goal + 1e-9]
+    if needs_outline(chosen, scene) and len(trajectory):
+        # the footprint's own clearance (the rows' is the scene's circle otherwise)
+        from wallguard.runtime.guarding import footprint_clearances
+
+        trajectory[:, 9] = footprint_clearances(scene, chosen, trajectory[:, 1:4], trajectory[:, 0])
     summary = summarise(trajectory, scene, reached, time_to_goal)
     summary.update(
         run_details(
@@ -286,6 +313,7 @@ def simulate(
             requested=requested,
             end=report.reason,
             guard=guard,
+            profile=chosen.name,
         )
     )
     return SimulationResult(
@@ -382,9 +410,12 @@ def run_details(
     requested: FloatArray,
     end: str,
     guard: Any = None,
+    profile: str | None = None,
 ) -> dict[str, Any]:
     """The run's own figures beside :func:`summarise`'s (docs/simulation.md): what ran,
-    how it ended, whether the operator's speed was clipped, and what the guard did."""
+    how it ended, whether the operator's speed was clipped, what the guard did, and the
+    safety figures of issue 10 (:func:`avoidance.safety.safety_summary` of the operator's
+    command and the commanded velocity per tick)."""
     asked = float(np.hypot(*requested))
     out: dict[str, Any] = {
         "robot": robot,
@@ -399,7 +430,25 @@ def run_details(
         "final_speed_mps": ticks[-1].speed if ticks else 0.0,
     }
     out["guard"] = guard_summary(ticks) if guard is not None else None
+    out["profile"] = profile
+    out.update(tick_safety_summary(ticks))
     return out
+
+
+def tick_safety_summary(ticks: list[Tick]) -> dict[str, Any]:
+    """comfort_max_accel_mps2, comfort_max_jerk_mps3 (peaks outside emergencies),
+    rms_jerk_mps3, emergency_events, emergency_time_s, unintended_motion_m and
+    intervention of a run, from each tick's command (``nominal``), commanded velocity
+    and emergency flag (:func:`avoidance.safety.safety_summary`); ticks with a repeated
+    time are left out."""
+    from avoidance.safety import safety_summary
+
+    rows = [t for k, t in enumerate(ticks) if k == 0 or t.t > ticks[k - 1].t]
+    t = np.array([tick.t for tick in rows], dtype=np.float64)
+    operator = np.array([tick.nominal for tick in rows], dtype=np.float64).reshape(-1, 2)
+    output = np.array([tick.velocity for tick in rows], dtype=np.float64).reshape(-1, 2)
+    emergency = np.array([tick.emergency for tick in rows], dtype=bool)
+    return dict(safety_summary(t, operator, output, emergency))
 
 
 def guard_summary(ticks: list[Tick]) -> dict[str, Any]:

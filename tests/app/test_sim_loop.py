@@ -134,7 +134,7 @@ def test_the_simulator_reports_a_scene_velocity_above_max_speed_as_clipped():
         duration=2.0,
         params="paper-exp1",
     )
-    result = simulate(scene, resolve_params(scene.params))
+    result = simulate(scene, resolve_params(scene.params), profile="paper")
     s = result.summary
     assert s["nominal_clipped"] and s["nominal_speed_mps"] == 2.0
     assert s["speed_limit_mps"] == 1.0
@@ -158,11 +158,11 @@ def test_a_scene_without_obstacles_writes_null_clearances_in_strict_json(tmp_pat
 def test_the_compiled_controller_and_the_reference_give_the_same_paper_run():
     scene = load_scene("paper_exp2")
     params = resolve_params(scene.params)
-    compiled = simulate(scene, params, duration=6.0)
+    compiled = simulate(scene, params, duration=6.0, profile="paper")
     original = ImpedanceController.__init__.__kwdefaults__["compiled"]
     try:
         ImpedanceController.__init__.__kwdefaults__["compiled"] = False
-        reference = simulate(scene, params, duration=6.0)
+        reference = simulate(scene, params, duration=6.0, profile="paper")
     finally:
         ImpedanceController.__init__.__kwdefaults__["compiled"] = original
     np.testing.assert_allclose(compiled.trajectory, reference.trajectory, atol=1e-9)

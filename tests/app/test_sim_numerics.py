@@ -23,7 +23,7 @@ def head_on(layer: Layer, b_e: float, duration: float) -> tuple[np.ndarray, np.n
         duration=duration,
         dt=0.01,
     )
-    trajectory = simulate(scene, params).trajectory
+    trajectory = simulate(scene, params, profile="paper").trajectory
     return trajectory[:, 0], trajectory[:, 1]
 
 

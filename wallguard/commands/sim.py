@@ -23,6 +23,7 @@ def register(sub: Any) -> None:
     )
     parser.add_argument("--out", required=True, type=output_folder, help="output folder")
     add_model_arguments(parser)
+    add_profile_argument(parser, default_text="the scene's [robot] profile, else create2")
     parser.add_argument(
         "--robot",
         choices=("pointmass", "diffdrive"),
@@ -77,6 +78,26 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--damping", choices=("both", "approach"), help="override the damping mode")
 
 
+PROFILE_HELP = (
+    "robot profile: create2, wheelchair, paper (the model alone, no safety layer) or a "
+    "profile TOML file (footprint, limits, safety layer; docs/safety.md)"
+)
+
+
+def add_profile_argument(parser: argparse.ArgumentParser, *, default_text: str) -> None:
+    """``--profile NAME|FILE`` (the same on sim, process and live)."""
+    parser.add_argument("--profile", help=f"{PROFILE_HELP}; default: {default_text}")
+
+
+def resolve_run_profile(args: argparse.Namespace, scene: Any = None) -> Any:
+    """The run's :class:`~avoidance.safety.RobotProfile`: ``--profile``, else the scene's
+    ``[robot] profile``, else create2 (a bad one: ``ProfileError`` naming where it came
+    from, exit status 2)."""
+    from wallguard.runtime.guarding import resolve_profile
+
+    return resolve_profile(getattr(args, "profile", None), scene)
+
+
 def resolve_model(args: argparse.Namespace, scene_params: str):
     from dataclasses import replace
 
@@ -108,7 +129,8 @@ def run(args: argparse.Namespace) -> int:
 
     scene = load_scene(args.scene)
     params = resolve_model(args, scene.params)
-    oracle = simulate(scene, params, robot=args.robot)
+    profile = resolve_run_profile(args, scene)
+    oracle = simulate(scene, params, robot=args.robot, profile=profile)
     result = oracle
     if args.perception == "depth":
         from wallguard.runtime.perceivers import depth_obstacle_source
@@ -118,7 +140,12 @@ def run(args: argparse.Namespace) -> int:
             scene, args.sensor, width=width, height=height, seed=args.seed
         )
         depth = simulate(
-            scene, params, robot=args.robot, obstacles=source, control_period=1.0 / args.rate
+            scene,
+            params,
+            robot=args.robot,
+            obstacles=source,
+            control_period=1.0 / args.rate,
+            profile=profile,
         )
         result = compare_runs(
             depth,

@@ -310,6 +310,16 @@ class Loop:
             called once per frame; None: the model's velocity goes to the robot.
         virtual_time: the run is simulated (a virtual clock): the guard's latency is
             the frame period alone (no real processing time passes in simulated time).
+        model_points: (pose, obstacles_world (P, 2)) -> the (P, 2) points the model
+            measures its walls to (a footprint that is not the reference circle:
+            :class:`wallguard.runtime.guarding.FootprintPoints`); None: the obstacle
+            points themselves. The guard always gets the obstacle points.
+        seen_sectors: (S, 2) radians, base frame: what the sensors see (the guard's
+            ``SafetyRequest.seen_sectors``); None: unknown (the profile's forward view).
+
+    The guard's ``max_angular_speed`` bounds the turn rate: the tracker's (eqs. 11-13)
+    and a holonomic base's heading (it faces the operator's command, turning at most
+    that fast).
     """
 
     def __init__(
@@ -326,6 +336,8 @@ class Loop:
         substep: float | None = None,
         guard: VelocityGuard | None = None,
         virtual_time: bool = False,
+        model_points: Callable[[Pose, FloatArray], FloatArray] | None = None,
+        seen_sectors: FloatArray | None = None,
     ) -> None:
         self.perceiver = perceiver
         self.params = params
@@ -343,6 +355,8 @@ class Loop:
         )
         self.guard = guard
         self.virtual_time = virtual_time
+        self.model_points = model_points
+        self.seen_sectors = seen_sectors
         self.holonomic = bool(getattr(robot, "holonomic", False))
         self.sinks = list(sinks)
         self.clock = clock
@@ -434,8 +448,14 @@ class Loop:
         nominal_clipped = asked > limit
         if nominal_clipped:
             nominal = nominal * (limit / asked)
+        # the model measures its walls from the footprint's boundary (model_points)
+        model_obstacles = (
+            obstacles_world
+            if self.model_points is None or len(obstacles_world) == 0
+            else self.model_points(pose, obstacles_world)
+        )
         result = self.controller.step(
-            position, obstacles_world, nominal, dt, obstacle_velocities=velocities_world
+            position, model_obstacles, nominal, dt, obstacle_velocities=velocities_world
         )
         model_velocity = result.velocity
         velocity = model_velocity
@@ -443,6 +463,7 @@ class Loop:
         emergency = False
         limited = False
         reason = "off"
+        turn_limit = math.inf
         if self.guard is not None:
             from avoidance.safety.contract import SafetyRequest
 
@@ -458,8 +479,10 @@ class Loop:
                         -1, 2
                     ),
                     latency=age + self.settings.frame_period,
+                    seen_sectors=self.seen_sectors,
                 )
             )
+            turn_limit = float(getattr(decision, "max_angular_speed", math.inf))
             velocity = np.asarray(decision.velocity, dtype=np.float64).reshape(2).copy()
             emergency = bool(decision.emergency)
             limited = bool(decision.limited) or not np.array_equal(velocity, model_velocity)
@@ -486,9 +509,15 @@ class Loop:
         elif self.holonomic:
             wheels = (0.0, 0.0)
             path = profile if profile is not None else velocity.reshape(1, 2)
-            self.robot.drive_velocity(path, dt / len(path), nominal)  # type: ignore[attr-defined]
+            intent = _turned_towards(nominal, pose[2], turn_limit * dt)
+            self.robot.drive_velocity(path, dt / len(path), intent)  # type: ignore[attr-defined]
         else:
-            wheels = self.tracker.wheel_speeds(pose, (float(velocity[0]), float(velocity[1])), dt)
+            wheels = self.tracker.wheel_speeds(
+                pose,
+                (float(velocity[0]), float(velocity[1])),
+                dt,
+                max_angular_speed=turn_limit,
+            )
             self.robot.drive(*wheels)
         command_done = self.clock()
 
@@ -533,6 +562,19 @@ class Loop:
         for sink in self.sinks:
             sink.write(tick)
         return tick
+
+
+def _turned_towards(intent: FloatArray, heading: float, max_turn: float) -> FloatArray:
+    """(2,) m/s: ``intent`` turned so that its direction is at most ``max_turn`` radians
+    from ``heading`` (a holonomic base faces its intent: this bounds its turn rate)."""
+    speed = math.hypot(float(intent[0]), float(intent[1]))
+    if not math.isfinite(max_turn) or speed <= 1e-9:
+        return intent
+    turn = math.remainder(math.atan2(float(intent[1]), float(intent[0])) - heading, math.tau)
+    if abs(turn) <= max_turn:
+        return intent
+    h = heading + math.copysign(max_turn, turn)
+    return np.array([speed * math.cos(h), speed * math.sin(h)])
 
 
 # -- driving the loop --------------------------------------------------------------------

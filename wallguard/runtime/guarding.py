@@ -1,0 +1,287 @@
+"""A run's avoidance built from its robot profile: the one way every run is guarded.
+
+``wallguard sim``, ``process``, ``live`` and the evaluation all build the loop's avoidance
+here, from a :class:`~avoidance.safety.RobotProfile` (``--profile NAME|FILE``, else the
+scene's ``[robot] profile``, else ``create2``):
+
+1. **the operator's command** is clipped to the profile's speed (and the robot's own
+   limit) before anything else: the loop's ``LoopParams.speed_limit``, which also bounds
+   the model's corrected speed;
+2. **the model's points**: for a footprint that is not the reference circle (a
+   wheelchair's rectangle), each obstacle point is mapped onto the footprint's boundary
+   (:func:`avoidance.footprint.model_points`) before the model, so that its walls are
+   measured from the boundary (:class:`FootprintPoints`);
+3. **the guard**: :class:`~avoidance.safety.SafetyLayer` after the model when
+   ``profile.safety.enabled`` (the ``paper`` profile has none: the model alone);
+4. **the tracker** (a differential drive): the wheel speed from the profile's speed and
+   the wheel acceleration from its emergency deceleration, so that the drive can brake
+   as hard as the layer's stopping rule assumes; the turn rate from the layer's
+   ``max_angular_speed`` each period (the loop passes it on);
+5. **the latency** the layer assumes is the frame's age plus the command period (the loop
+   measures both; the profile's ``latency_budget`` is the least it assumes).
+
+With exact obstacles and a footprint that is not the scene's circle, the oracle's one
+point per obstacle (nearest the robot's centre) is not the point nearest the boundary:
+:class:`OutlinePerceiver` adds each obstacle's outline, sampled every
+:data:`OUTLINE_SPACING` metres, as braking points (``Perceived.hazards_world``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import numpy.typing as npt
+
+from avoidance.footprint import model_points
+from avoidance.safety import ProfileError, RobotProfile, SafetyLayer, load_profile
+
+if TYPE_CHECKING:
+    from interfaces.frames import Frame
+    from interfaces.scene import Scene
+    from robot.tracker import TrackerParams
+    from wallguard.runtime.loop import LoopParams, Perceived
+
+FloatArray = npt.NDArray[np.float64]
+Pose = tuple[float, float, float]
+
+#: The robot profile of a run that names none (the Create 2 of the shipped scenes).
+DEFAULT_PROFILE = "create2"
+#: Metres between the outline points of exact obstacles given to the guard for a
+#: footprint that is not the scene's circle (a corner can poke at most half of it
+#: between two points of a straight edge: well inside the stop margin).
+OUTLINE_SPACING = 0.02
+#: Metres beyond the footprint within which outline points are passed on (the longest
+#: stop of a shipped profile, 1.5 m/s at 1 m/s^2 comfort with its latency, is 1.7 m).
+OUTLINE_RANGE = 3.0
+
+
+def resolve_profile(
+    choice: RobotProfile | str | Path | None = None, scene: Scene | None = None
+) -> RobotProfile:
+    """The run's robot profile: ``choice`` (a profile, a shipped name or a TOML file), else
+    the scene's ``[robot] profile``, else :data:`DEFAULT_PROFILE`."""
+    if isinstance(choice, RobotProfile):
+        return choice
+    if choice is not None and str(choice):
+        where, name = "--profile", str(choice)
+    else:
+        named = getattr(scene.robot, "profile", None) if scene is not None else None
+        where = f"{scene.source or scene.name} [robot] profile" if named and scene else ""
+        name = named or DEFAULT_PROFILE
+    try:
+        return load_profile(name)
+    except (ProfileError, FileNotFoundError) as exc:
+        message = f"{where or 'robot profile'} {name!r}: {exc}"
+        raise ProfileError(message) from exc
+
+
+class FootprintPoints:
+    """The loop's ``model_points`` for a footprint: obstacle points -> the virtual points the
+    paper's model sees (:func:`avoidance.footprint.model_points`)."""
+
+    def __init__(self, profile: RobotProfile) -> None:
+        self.footprint = profile.footprint
+        self.reference_radius = profile.reference_radius
+
+    def __call__(self, pose: Pose, points_world: FloatArray) -> FloatArray:
+        return model_points(self.footprint, pose, points_world, self.reference_radius)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Guarding:
+    """A run's avoidance from its profile (see the module docstring).
+
+    Attributes:
+        profile: the robot profile.
+        speed_limit: m/s, the operator's command (and the model's speed) is clipped to it.
+        guard: the safety layer, or None with the layer off.
+        model_points: the loop's ``model_points`` (None: the reference circle).
+        tracker: the differential drive's tracker parameters (None: a holonomic base).
+    """
+
+    profile: RobotProfile
+    speed_limit: float
+    guard: SafetyLayer | None
+    model_points: FootprintPoints | None
+    tracker: TrackerParams | None
+
+    def loop_settings(self, settings: LoopParams) -> LoopParams:
+        """``settings`` with the speed limit of this run."""
+        return replace(settings, speed_limit=self.speed_limit)
+
+    def loop_arguments(self) -> dict[str, Any]:
+        """The keyword arguments of :class:`~wallguard.runtime.loop.Loop` this guarding sets
+        (``guard``, ``model_points`` and, for a differential drive, ``tracker``)."""
+        out: dict[str, Any] = {"guard": self.guard, "model_points": self.model_points}
+        if self.tracker is not None:
+            out["tracker"] = self.tracker
+        return out
+
+
+def guarding_for(
+    profile: RobotProfile,
+    *,
+    speed_limit: float = math.inf,
+    wheel_base: float | None = None,
+    max_wheel_speed: float | None = None,
+) -> Guarding:
+    """The avoidance of a run with ``profile``.
+
+    Args:
+        profile: the robot profile.
+        speed_limit: m/s, the robot's own limit (a scene's ``max_speed``); the run's is the
+            smaller of it and the profile's ``max_speed``.
+        wheel_base: metres: a differential drive (the tracker's parameters are built);
+            None: a holonomic base or none.
+        max_wheel_speed: m/s, the drive's wheel limit (default: the run's speed limit).
+    """
+    limit = min(float(speed_limit), profile.limits.max_speed)
+    if not math.isfinite(limit):
+        message = (
+            f"robot profile {profile.name!r} sets no speed limit: the run needs one "
+            "(a scene's max_speed or the profile's limits.max_speed)"
+        )
+        raise ValueError(message)
+    guard = SafetyLayer(profile) if profile.safety.enabled else None
+    mapping = (
+        None
+        if profile.footprint.is_reference_circle(profile.reference_radius)
+        else FootprintPoints(profile)
+    )
+    tracker = None
+    if wheel_base is not None:
+        from robot.tracker import TrackerParams
+
+        wheels = limit if max_wheel_speed is None else min(max_wheel_speed, limit)
+        braking = profile.limits.emergency_deceleration
+        tracker = (
+            TrackerParams(wheel_base=wheel_base, max_wheel_speed=wheels, max_wheel_accel=braking)
+            if guard is not None and math.isfinite(braking)
+            else TrackerParams(wheel_base=wheel_base, max_wheel_speed=wheels)
+        )
+    return Guarding(
+        profile=profile, speed_limit=limit, guard=guard, model_points=mapping, tracker=tracker
+    )
+
+
+def needs_outline(profile: RobotProfile, scene: Scene) -> bool:
+    """Whether exact obstacles need their outlines for this footprint: it is not the
+    scene's circle about the rotation centre (whose nearest points the oracle gives)."""
+    fp = profile.footprint
+    return profile.safety.enabled and not (
+        fp.shape == "circle"
+        and fp.rotation_centre == (0.0, 0.0)
+        and math.isclose(fp.radius, scene.robot.radius)
+    )
+
+
+class OutlinePerceiver:
+    """An exact perceiver (the oracle) whose report gains every obstacle's outline near the
+    robot as braking points (``Perceived.hazards_world``, odometry frame = world frame in
+    simulation): the guard then sees the point nearest any part of the footprint."""
+
+    def __init__(
+        self,
+        perceiver: Any,
+        scene: Scene,
+        true_pose: Any,
+        *,
+        spacing: float = OUTLINE_SPACING,
+        reach: float = OUTLINE_RANGE,
+    ) -> None:
+        from wallguard.evaluation.world import World
+
+        self.perceiver = perceiver
+        self.true_pose = true_pose
+        self.world = World(scene)
+        self.spacing = spacing
+        self.reach = reach
+        self._static = (
+            None if self.world.moving.any() else self.world.surface_samples(0.0, spacing)[0]
+        )
+
+    def perceive(self, frame: Frame, pose: Pose) -> Perceived:
+        perceived = self.perceiver.perceive(frame, pose)
+        if self._static is not None:
+            points = self._static
+        else:
+            points = self.world.surface_samples(frame.timestamp, self.spacing)[0]
+        seen_from = self.true_pose() if self.true_pose is not None else pose
+        if len(points):
+            gap = np.hypot(points[:, 0] - seen_from[0], points[:, 1] - seen_from[1])
+            points = points[gap <= self.reach]
+        # the loop's odometry frame is the world frame here; for a robot whose odometry
+        # drifts from the truth the points move with it as the oracle's do
+        if seen_from != pose and len(points):
+            from wallguard.runtime.loop import base_to_world, world_to_base
+
+            points = base_to_world(pose, world_to_base(seen_from, points))
+        hazards = np.concatenate(
+            [np.asarray(perceived.hazards_world, dtype=np.float64).reshape(-1, 2), points]
+        )
+        return replace(perceived, hazards_world=hazards)
+
+
+def footprint_clearances(
+    scene: Scene, profile: RobotProfile, poses: FloatArray, times: FloatArray
+) -> FloatArray:
+    """(T,) metres: the smallest signed clearance between the profile's footprint at each of
+    ``poses`` ((T, 3) x, y, theta) at ``times`` ((T,) s) and the scene's obstacles and
+    drop-offs; negative on contact; NaN without any. Points and circles are exact, boxes,
+    drop-offs and meshes through their outlines every 5 mm."""
+    from interfaces.scene import CircleObstacle, PointObstacle
+    from wallguard.evaluation.world import World
+
+    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    times = np.asarray(times, dtype=np.float64).reshape(-1)
+    out = np.full(len(poses), np.nan)
+    world = World(scene)
+    if world.count == 0 or len(poses) == 0:
+        return out
+    fp = profile.footprint
+    centres, radii, moving_c, samples, moving_s = [], [], [], [], []
+    for k, o in enumerate(scene.obstacles):
+        if isinstance(o, PointObstacle):
+            centres.append(o.position)
+            radii.append(0.0)
+            moving_c.append(world.velocities[k])
+        elif isinstance(o, CircleObstacle):
+            centres.append(o.center)
+            radii.append(o.radius)
+            moving_c.append(world.velocities[k])
+    pts, owner = world.surface_samples(0.0, 0.005)
+    kinds = [isinstance(o, (PointObstacle, CircleObstacle)) for o in scene.obstacles]
+    kinds += [False] * (world.count - len(scene.obstacles))
+    keep = ~np.asarray(kinds, dtype=bool)[owner.astype(np.int64)]
+    samples = pts[keep]
+    moving_s = world.velocities[owner.astype(np.int64)[keep]]
+    c = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
+    r = np.asarray(radii, dtype=np.float64)
+    vc = np.asarray(moving_c, dtype=np.float64).reshape(-1, 2)
+    for row, (pose, t) in enumerate(zip(poses, times)):
+        p = (float(pose[0]), float(pose[1]), float(pose[2]))
+        best = math.inf
+        if len(c):
+            best = float((fp.signed_distance(p, c + t * vc) - r).min())
+        if len(samples):
+            best = min(best, float(fp.signed_distance(p, samples + t * moving_s).min()))
+        out[row] = best
+    return out
+
+
+__all__ = [
+    "DEFAULT_PROFILE",
+    "OUTLINE_RANGE",
+    "OUTLINE_SPACING",
+    "FootprintPoints",
+    "Guarding",
+    "OutlinePerceiver",
+    "footprint_clearances",
+    "guarding_for",
+    "needs_outline",
+    "resolve_profile",
+]
