@@ -112,6 +112,14 @@ def _link_down(robot: Any) -> bool:
     return bool(not robot.connected or robot.stale)
 
 
+def _link_events(robot: Any) -> tuple[int, int, int]:
+    """The driver's counts of port losses, stale streams and reconnects: a step that
+    failed while one of them changed failed because of the link (after a reconnect the
+    robot is in Passive until the driver has restored its mode)."""
+    stats = robot.stats
+    return (stats.port_losses, stats.stale_events, stats.reconnects)
+
+
 def with_link_retry(
     robot: Any,
     step: Callable[[], T],
@@ -131,11 +139,13 @@ def with_link_retry(
 
     while True:
         last = getattr(robot, "command", (0.0, 0.0))
+        events = _link_events(robot)
         try:
             return step()
         except DriverError:
             lost_at = time.monotonic()
-            if robot.safety_stop is not None or not _wait_for(lambda: _link_down(robot), 0.2):
+            link = _link_events(robot) != events or _wait_for(lambda: _link_down(robot), 0.2)
+            if robot.safety_stop is not None or not link:
                 raise  # not the link: a hazard, a manoeuvre that timed out
             say(f"  link to the robot lost; waiting up to {link_timeout:g} s for it to come back")
 
