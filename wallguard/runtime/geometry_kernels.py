@@ -1,5 +1,8 @@
 """Compiled nearest points and clearances of primitive footprints (numba, cached):
-the inner loops of :class:`wallguard.runtime.perceivers.SceneGeometry`.
+the inner loops of :class:`wallguard.runtime.perceivers.SceneGeometry`; and the two
+per-frame steps of a simulation that numpy spends a dozen small calls on: a planar
+frame change of a point set (:func:`rigid_transform`) and the point mass's path along
+its sub-step velocities (:func:`integrate_path`).
 
 Footprints are points (kind 0), circles (1, ``radius``) and boxes (2, half sizes
 ``half``, turned by the angle whose cosine and sine are ``cos``, ``sin``); kind 3
@@ -97,4 +100,62 @@ def signed_distances(
                 out[row, k] = math.hypot(rx, ry) - (radius[k] if kind[k] == 1 else 0.0)
 
 
-__all__ = ["nearest_points", "signed_distances"]
+@nb.njit(cache=True, nogil=True)
+def rigid_transform(
+    points: FloatArray, tx: float, ty: float, c: float, s: float, out: FloatArray
+) -> None:
+    """``out[k] = R points[k] + (tx, ty)`` for (P, 2) points, R the rotation whose cosine
+    and sine are ``c``, ``s`` (``out`` may be ``points``)."""
+    for k in range(points.shape[0]):
+        x, y = points[k, 0], points[k, 1]
+        out[k, 0] = c * x - s * y + tx
+        out[k, 1] = s * x + c * y + ty
+
+
+@nb.njit(cache=True, nogil=True)
+def inverse_rigid_transform(
+    points: FloatArray, tx: float, ty: float, c: float, s: float, out: FloatArray
+) -> None:
+    """``out[k] = R^T (points[k] - (tx, ty))``, the inverse of :func:`rigid_transform`
+    (a world point into the frame of a robot at (tx, ty) heading atan2(s, c))."""
+    for k in range(points.shape[0]):
+        x, y = points[k, 0] - tx, points[k, 1] - ty
+        out[k, 0] = x * c + y * s
+        out[k, 1] = y * c - x * s
+
+
+@nb.njit(cache=True, nogil=True)
+def integrate_path(
+    velocities: FloatArray,
+    step: float,
+    t: float,
+    x: float,
+    y: float,
+    theta: float,
+    rows: FloatArray,
+) -> None:
+    """The path of a point that moves at ``velocities[k]`` ((n, 2) m/s) for ``step``
+    seconds each from (x, y) at time t: ``rows`` (n, 6) gets (t, x, y, theta, vx, vy)
+    at the end of each step (straight within a step). The displacement is summed from
+    zero and then added to (x, y), as ``x + cumsum(step * v)`` rounds."""
+    sx = 0.0
+    sy = 0.0
+    for k in range(velocities.shape[0]):
+        vx, vy = velocities[k, 0], velocities[k, 1]
+        sx += vx * step
+        sy += vy * step
+        rows[k, 0] = t + step * (k + 1)
+        rows[k, 1] = sx + x
+        rows[k, 2] = sy + y
+        rows[k, 3] = theta
+        rows[k, 4] = vx
+        rows[k, 5] = vy
+
+
+__all__ = [
+    "integrate_path",
+    "inverse_rigid_transform",
+    "nearest_points",
+    "rigid_transform",
+    "signed_distances",
+]

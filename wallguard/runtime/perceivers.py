@@ -20,9 +20,10 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -316,6 +317,13 @@ class SceneGeometry:
         return out
 
 
+#: What the oracle hands every frame (shared, never written): no perception stages,
+#: no unconfirmed detections.
+_NO_TIMINGS: Mapping[str, float] = MappingProxyType({})
+_NO_HAZARDS: FloatArray = np.zeros((0, 2))
+_NO_HAZARDS.setflags(write=False)
+
+
 class OracleObstacles(Sequence[Obstacle]):
     """The oracle's obstacles of one frame, built on first access (a simulation's loop
     reads only their nearest points, :attr:`Perceived.nearest_base`)."""
@@ -375,6 +383,7 @@ class OraclePerceiver:
         self._geometry = [_primitive_geometry(o) for o in scene.obstacles]
         self._velocities = self.geometry.velocity
         self._all = np.arange(self.geometry.count)
+        self._direct = math.isinf(self.max_range) and len(self.geometry.meshes) == 0
 
     def _seen(self, t: float, pose: Pose) -> tuple[npt.NDArray[np.intp], FloatArray]:
         """Indices of the footprints within range and their nearest points (world)."""
@@ -423,8 +432,25 @@ class OraclePerceiver:
     def perceive(self, frame: Frame, pose: Pose) -> Perceived:
         seen_from = self.true_pose() if self.true_pose is not None else pose
         t = frame.timestamp - self.time_offset
-        keep, nearest_world = self._seen(t, seen_from)
-        nearest_base = world_to_base(seen_from, nearest_world)
+        if self._direct:
+            # the simulator's case (every footprint a primitive, no range limit): the
+            # nearest points and their frame change in two compiled calls, no index set
+            from wallguard.runtime.geometry_kernels import inverse_rigid_transform, nearest_points
+
+            g = self.geometry
+            x, y, theta = float(seen_from[0]), float(seen_from[1]), float(seen_from[2])
+            nearest_base = np.empty((g.count, 2))
+            nearest_points(
+                g.kind, g.origin, g.velocity, g.radius, g.half, g.cos, g.sin, x, y, float(t),
+                nearest_base,
+            )  # fmt: skip
+            inverse_rigid_transform(
+                nearest_base, x, y, math.cos(theta), math.sin(theta), nearest_base
+            )
+            keep = self._all
+        else:
+            keep, nearest_world = self._seen(t, seen_from)
+            nearest_base = world_to_base(seen_from, nearest_world)
         obstacles = OracleObstacles(
             lambda: self._build(t, seen_from, keep, nearest_base), len(keep)
         )
@@ -432,7 +458,8 @@ class OraclePerceiver:
         return Perceived(
             obstacles=obstacles,
             velocities_world=velocities,
-            timings={},
+            timings=_NO_TIMINGS,
+            hazards_world=_NO_HAZARDS,
             nearest_base=nearest_base,
         )
 

@@ -176,20 +176,15 @@ class PointMassRobot:
         step = self._step
         if k == 0 and self._segment_left == step and abs(remaining - len(path) * step) <= 1e-9:
             # the common case: the clock moved on by exactly the profile's length
-            steps = path * step
             if self.log is not None:
-                xy = np.cumsum(steps, axis=0)
-                xy[:, 0] += self._x
-                xy[:, 1] += self._y
+                from wallguard.runtime.geometry_kernels import integrate_path
+
                 rows = np.empty((len(path), 6))
-                rows[:, 0] = self._t + step * np.arange(1, len(path) + 1)
-                rows[:, 1:3] = xy
-                rows[:, 3] = self._theta
-                rows[:, 4:6] = path
+                integrate_path(path, step, self._t, self._x, self._y, self._theta, rows)
                 self.log.append(rows)
-                self._x, self._y = float(xy[-1, 0]), float(xy[-1, 1])
+                self._x, self._y = float(rows[-1, 1]), float(rows[-1, 2])
             else:
-                total = steps.sum(axis=0)
+                total = (path * step).sum(axis=0)
                 self._x += float(total[0])
                 self._y += float(total[1])
             self._v = (float(path[-1, 0]), float(path[-1, 1]))
