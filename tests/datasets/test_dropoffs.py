@@ -297,3 +297,21 @@ def test_the_oracle_reports_each_dropoff_edge_as_an_obstacle() -> None:
 
 def load_scene_text(text: str) -> object:
     return scene_from_dict(tomllib.loads(text))
+
+
+def test_the_shipped_dropoff_scenes_load_and_render_their_lower_levels() -> None:
+    for name in ("step_down", "stair_opening"):
+        scene = load_scene(shipped_scene(name))
+        assert scene.dropoffs
+        renderer = SceneRenderer(scene)
+        start = RobotState(t=0.0, x=scene.robot.x, y=scene.robot.y, theta=scene.robot.theta)
+        render = renderer.depth(SENSOR, start)
+        assert (dropoff_ids(render.labels) == 0).sum() > 100, name
+
+
+def test_the_step_down_scene_puts_its_edge_on_the_straight_way() -> None:
+    scene = load_scene(shipped_scene("step_down"))
+    clearance = Clearance(scene)
+    assert np.allclose(clearance.per_dropoff(0.0, 0.0), [2.5 - 0.17])
+    goal = scene.robot.goal
+    assert goal is not None and clearance.per_dropoff(*goal)[0] < 0  # beyond the edge
