@@ -284,6 +284,11 @@ def test_the_running_summary_equals_the_summary_of_every_tick():
     expected = closed_loop_summary(OPEN_FLOOR, ticks, report)
     got = running.figures(report.reason)
     assert {"min_clearance_m", "stopped", "max_jerk_mps3", "path_length_m"} <= got.keys()
+    from wallguard.sim import guard_summary
+
+    guard, expected_guard = got.pop("guard"), guard_summary(ticks)  # the loop's guard acted
+    assert guard["reasons"] == expected_guard.pop("reasons")
+    assert {k: v for k, v in guard.items() if k != "reasons"} == pytest.approx(expected_guard)
     for key, value in got.items():
         assert key in expected, key
         if isinstance(value, float):

@@ -67,8 +67,9 @@ def test_drive_command_prints_battery_and_odometry_and_ends_near_the_start(
     assert (right - left) / 0.235 == pytest.approx(2 * math.pi, rel=0.01)
 
 
-def test_drive_command_without_moving_only_reports(emulator, capsys):
-    assert main(["drive", "--port", emulator.port, "--no-move"]) == 0
+@pytest.mark.parametrize("where", [[], ["--no-supervisor"]])
+def test_drive_command_without_moving_only_reports(emulator, capsys, where):
+    assert main(["drive", "--port", emulator.port, "--no-move", *where]) == 0
     assert "light bumper: none" in capsys.readouterr().out
     assert emulator.encoder_counts == (0, 0)
     assert emulator.mode == OIMode.PASSIVE
