@@ -132,3 +132,24 @@ def test_wallguard_eval_names_an_unknown_controller(tmp_path, capsys):
     )
     assert code == 2
     assert "unknown controller 'nav2'" in capsys.readouterr().err
+
+
+def test_a_parameter_file_is_a_controller_under_its_label(tmp_path):
+    import tomli_w
+
+    from avoidance import preset
+
+    path = tmp_path / "mine.toml"
+    path.write_text(tomli_w.dumps(preset("paper-exp2").to_dict()), encoding="utf-8")
+    spec = controller_spec(f"tuned={path}")
+    assert spec.name == "tuned" and spec.kind == "impedance" and not spec.guard
+    assert spec.params == preset("paper-exp2").to_dict()
+
+
+def test_resume_refuses_an_output_folder_made_with_other_settings(tmp_path, capsys):
+    suite = str(write_tiny_suite(tmp_path))
+    out = str(tmp_path / "o")
+    common = ["eval", suite, "--out", out, "--controllers", "none", "--workers", "1", "--quiet"]
+    assert main([*common, "--operators", "path", "--no-plots"]) == 0
+    assert main([*common, "--operators", "noisy", "--resume"]) == 2
+    assert "made with other settings (operators" in capsys.readouterr().err
