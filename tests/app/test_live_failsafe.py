@@ -436,3 +436,15 @@ def test_bad_numbers_are_refused_before_anything_starts(option, value, named, ca
     rc = main(["live", "--sensor", "synthetic:office", "--robot", "sim", option, value])
     assert rc == 2
     assert named in capsys.readouterr().err
+
+
+def test_the_live_memory_benchmark_runs_briefly_and_reports_the_growth(tmp_path, capsys):
+    from wallguard.cli import main
+
+    out = tmp_path / "live_memory.json"
+    argv = ["bench", "live-memory", "--duration", "4", "--warmup", "1", "--sample-every", "0.25"]
+    assert main([*argv, "--width", "64", "--height", "48", "--json", str(out)]) == 0
+    figures = json.loads(out.read_text(encoding="utf-8"))
+    assert figures["frames"] > 0 and figures["end"] == "duration"
+    assert math.isfinite(figures["growth_mb"]) and figures["rss_end_mb"] > 50.0
+    assert "growth" in capsys.readouterr().out
