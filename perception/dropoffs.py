@@ -85,6 +85,9 @@ D_EXPECT, D_DROP, D_ND2, D_NX, D_NY, D_SX, D_SY = range(7)
 D_XMIN, D_XMAX, D_YMIN, D_YMAX, D_DEEPEST = range(7, 12)
 N_DROPOFF_STATS = 12
 
+_NONE = np.zeros((0, N_GEOMETRY))
+_NONE.setflags(write=False)
+
 
 @dataclass(frozen=True, slots=True)
 class DropoffParams:
@@ -268,11 +271,14 @@ def dropoff_cells(
     dz: Any,
     steep: Any,
     max_walk: int,
+    min_block_points: int,
+    min_fraction: float,
     state: Any,
     counts: Any,
     stats: Any,
     touched: Any,
-) -> int:
+    chosen: Any,
+) -> tuple[int, int, int]:
     """Two passes over a floor lattice's pixels of a depth image: classify each sample
     (``state``: 0 occluder, 1 floor seen, 2 evidence, 3 no return at grazing incidence:
     unknown), then per image block count the samples (evidence plus floor seen) and
@@ -291,10 +297,13 @@ def dropoff_cells(
             block, zero on entry for every block; filled.
         stats: (blocks, N_DROPOFF_STATS) float32 evidence statistics (columns from
             ``D_ND2``), valid where the evidence count is positive; filled.
-        touched: (blocks,) int32 scratch; the touched keys come first.
+        touched: (blocks,) int32 scratch.
+        chosen: (blocks,) int32, filled: the drop-off blocks' keys first, then the weak
+            ones (evidence, but too little to count); ``stats[key, D_DROP]`` holds their
+            evidence counts; ``counts`` is zero again on return.
 
     Returns:
-        the number of touched blocks.
+        (drop-off blocks, weak blocks, floor samples seen).
     """
     f0 = np.float32(0.0)
     sc = np.float32(inv_scale)
@@ -363,7 +372,28 @@ def dropoff_cells(
             stats[key, D_YMAX] = max(stats[key, D_YMAX], y)
             stats[key, D_DEEPEST] = max(stats[key, D_DEEPEST], deep)
         counts[key, 1] += 1
-    return n_touched
+    # judge the touched blocks (and leave every count zero for the next frame)
+    n_good = 0
+    n_floor = 0
+    for t in range(n_touched):
+        key = touched[t]
+        drop = counts[key, 1]
+        n_floor += counts[key, 0] - drop
+        if drop >= min_block_points and drop >= min_fraction * counts[key, 0]:
+            chosen[n_good] = key
+            n_good += 1
+            stats[key, D_DROP] = drop
+    n_weak = 0
+    for t in range(n_touched):
+        key = touched[t]
+        drop = counts[key, 1]
+        if drop > 0 and not (drop >= min_block_points and drop >= min_fraction * counts[key, 0]):
+            chosen[n_good + n_weak] = key
+            n_weak += 1
+            stats[key, D_DROP] = drop
+        counts[key, 0] = 0
+        counts[key, 1] = 0
+    return n_good, n_weak, n_floor
 
 
 class DropoffDetector:
@@ -380,6 +410,7 @@ class DropoffDetector:
             self._counts = np.zeros((size, 2), dtype=np.int32)
             self._stats = np.zeros((size, N_DROPOFF_STATS), dtype=np.float32)
             self._touched = np.empty(size, dtype=np.int32)
+            self._chosen = np.empty(size, dtype=np.int32)
             self._mask = np.zeros(size, dtype=bool)
             self._size = size
 
@@ -438,26 +469,19 @@ class DropoffDetector:
         n = dropoff_cells(
             depth, inv_scale, zmin, zmax, p.min_drop, lt.tz,
             lt.v, lt.u, lt.keys, lt.ex, lt.ey, lt.d2, lt.nearer, lt.dz, lt.steep,
-            p.max_walk, self._state(lt.v.size), self._counts, self._stats, self._touched,
+            p.max_walk, p.min_cell_points, p.min_fraction,
+            self._state(lt.v.size), self._counts, self._stats, self._touched, self._chosen,
         )  # fmt: skip
-        if n == 0:
-            return np.zeros((0, N_GEOMETRY))
-        keys = self._touched[:n]
-        counts = self._counts[keys]
-        self._counts[keys] = 0  # untouched cells stay zero for the next frame
-        drop = counts[:, 1]
-        if int(counts[:, 0].sum() - drop.sum()) < p.min_cluster_points:
-            # no floor seen at all: the camera is blind (covered, no data), not above a
-            # hole; the loop's input checks handle a frame without data
-            return np.zeros((0, N_GEOMETRY))
-        good = (drop >= p.min_cell_points) & (drop >= p.min_fraction * counts[:, 0])
-        if not good.any():
-            return np.zeros((0, N_GEOMETRY))
-        rows = self._stats[keys[good]].astype(np.float64)
-        rows[:, D_DROP] = drop[good]
-        weak = (drop > 0) & ~good  # evidence too thin to count, maybe beside a drop-off
-        weak_rows = self._stats[keys[weak]].astype(np.float64)
-        return self._clusters(keys[good], rows, keys[weak], weak_rows, lt.blocks)
+        n_good, n_weak, n_floor = n
+        if n_good == 0 or n_floor < p.min_cluster_points:
+            # nothing, or no floor seen at all: then the camera is blind (covered, no
+            # data), not above a hole; the loop's input checks handle a frame without data
+            return _NONE
+        good = self._chosen[:n_good].copy()
+        weak = self._chosen[n_good : n_good + n_weak].copy()  # evidence too thin to count
+        rows = self._stats[good].astype(np.float64)
+        weak_rows = self._stats[weak].astype(np.float64)
+        return self._clusters(good, rows, weak, weak_rows, lt.blocks)
 
     def _clusters(
         self,

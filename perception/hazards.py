@@ -112,14 +112,11 @@ def unconfirmed(
 ) -> npt.NDArray[np.bool_]:
     """(k,) bool: detections whose nearest point no confirmed obstacle reports."""
     k = geometry.shape[0]
-    out = np.ones(k, dtype=bool)
     if k == 0 or not confirmed:
-        return out
-    reported = np.array([o.nearest for o in confirmed], dtype=np.float64)
-    nearest = geometry[:, [G_NX, G_NY]]
-    same = (nearest[:, None, :] == reported[None, :, :]).all(axis=2)
-    out &= ~same.any(axis=1)
-    return out
+        return np.ones(k, dtype=bool)
+    reported = {o.nearest for o in confirmed}  # exact floats: the same geometry row
+    nearest = geometry[:, [G_NX, G_NY]].tolist()
+    return np.array([(x, y) not in reported for x, y in nearest], dtype=bool)
 
 
 def hazards_of(
@@ -147,8 +144,10 @@ def hazards_of(
         return ()
     out: list[Obstacle] = []
     if geometry.shape[0]:
-        chosen = gate(geometry, cells, params) & unconfirmed(geometry, confirmed)
-        out.extend(obstacle_from_geometry(int(i), geometry[i]) for i in np.flatnonzero(chosen))
+        fresh = unconfirmed(geometry, confirmed)
+        if fresh.any():  # in steady state every detection is a confirmed track
+            chosen = fresh & gate(geometry, cells, params)
+            out.extend(obstacle_from_geometry(int(i), geometry[i]) for i in np.flatnonzero(chosen))
     if dropoff_geometry is not None and dropoff_geometry.shape[0]:
         near = np.hypot(dropoff_geometry[:, G_NX], dropoff_geometry[:, G_NY]) <= params.max_range
         chosen = near & unconfirmed(dropoff_geometry, dropoffs_confirmed)

@@ -375,7 +375,8 @@ class Pipeline:
         remembered = self.tracker.remembered_ids
         tracks = obstacles
         dropoff_tracks: tuple[Obstacle, ...] = ()
-        if dropoff_geometry is not None or self.dropoff_tracker.n_tracks:
+        found_any = dropoff_geometry is not None and dropoff_geometry.shape[0] > 0
+        if found_any or self.dropoff_tracker.n_tracks:  # nothing to track: no cost
             found = dropoff_geometry if dropoff_geometry is not None else np.zeros((0, 10))
             dropoff_tracks = self.dropoff_tracker.update_geometry(
                 found, timestamp, base_motion, view
