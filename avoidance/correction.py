@@ -218,6 +218,16 @@ def _expand(params: ImpedanceParams, forces: Forces, idx: npt.NDArray[np.intp], 
     )
 
 
+#: The default external force F_e of :meth:`ImpedanceController.step` (none), and the
+#: kernel's read of it (one shared zero vector, never written, instead of one per step).
+_NO_FORCE_ARG: tuple[float, float] = (0.0, 0.0)
+_NO_FORCE: FloatArray = np.zeros(2)
+
+
+def _vector2(value: npt.ArrayLike) -> FloatArray:
+    return np.asarray(value, dtype=np.float64).reshape(2)
+
+
 def stable_substep(params: ImpedanceParams, floor: float = 2e-4, ceiling: float = 0.01) -> float:
     """The longest step, seconds, that integrates every wall accurately.
 
@@ -304,7 +314,7 @@ class ImpedanceController:
         dt: float,
         *,
         obstacle_velocities: npt.ArrayLike | None = None,
-        external_force: npt.ArrayLike = (0.0, 0.0),
+        external_force: npt.ArrayLike = _NO_FORCE_ARG,
     ) -> CorrectionResult:
         """Advance by ``dt`` seconds, in sub-steps of at most ``substep`` seconds (default
         :func:`stable_substep`) with the robot and obstacles moving at their velocities in
@@ -363,7 +373,8 @@ class ImpedanceController:
         p = len(x_o)
         n_layers = len(self._radii)
         s = self.state
-        state = np.array([*s.velocity, *s.increment, *s.displacement], dtype=np.float64)
+        (vx, vy), (ux, uy), (dx, dy) = s.velocity, s.increment, s.displacement
+        state = np.array((vx, vy, ux, uy, dx, dy), dtype=np.float64)
         # every output is written by the kernel (the breakdown at its last sub-step)
         profile = np.empty((n_sub, 2))
         per_obstacle = np.empty((p, 2))
@@ -386,7 +397,7 @@ class ImpedanceController:
             x_o,
             v_o,
             np.asarray(nominal_velocity, dtype=np.float64).reshape(2),
-            np.asarray(external_force, dtype=np.float64).reshape(2),
+            _NO_FORCE if external_force is _NO_FORCE_ARG else _vector2(external_force),
             float(h),
             int(n_sub),
             profile,
@@ -396,25 +407,10 @@ class ImpedanceController:
             penetration,
             out,
         )
-        self.state = CorrectionState(
-            velocity=(float(state[0]), float(state[1])),
-            increment=(float(state[2]), float(state[3])),
-            displacement=(float(state[4]), float(state[5])),
-        )
+        e = state.tolist()
+        self.state = CorrectionState((e[0], e[1]), (e[2], e[3]), (e[4], e[5]))
         total = out[0:2].copy()
-        forces = Forces(
-            per_obstacle=per_obstacle,
-            per_layer=per_layer,
-            total=total,
-            layer=layer,
-            penetration=penetration,
-        )
+        forces = Forces(per_obstacle, per_layer, total, layer, penetration)
         return CorrectionResult(
-            state=self.state,
-            velocity=profile[-1].copy(),
-            force=total,
-            forces=forces,
-            acceleration=out[2:4].copy(),
-            saturated=bool(out[4]),
-            profile=profile,
+            self.state, profile[-1].copy(), total, forces, out[2:4].copy(), bool(out[4]), profile
         )
