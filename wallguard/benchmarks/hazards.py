@@ -75,11 +75,12 @@ def _corridor(extra: list[dict[str, Any]] | None = None) -> Any:
 
 
 def _camera(scene: Any, preset: str, width: int, speckles: float, seed: int) -> Any:
-    from datasets.sensor_models import load_preset
+    from datasets.sensor_models import DepthNoise, load_preset
     from wallguard.runtime.frame_sources import SceneCamera
 
     camera = SceneCamera(scene, preset, width=width, height=width * 3 // 4, seed=seed)
     base = camera.noise if camera.noise is not None else load_preset("ideal").noise
+    assert isinstance(base, DepthNoise)  # a depth preset
     camera.noise = dataclasses.replace(base, speckles=base.speckles + speckles)
     return camera
 
