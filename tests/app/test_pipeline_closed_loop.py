@@ -29,7 +29,13 @@ def perceived_runs():
         scene = load_scene(name)
         params = resolve_params(scene.params)
         result = simulate_perceived(
-            scene, params, perception="depth", width=160, height=120, perception_params=ONE_THREAD
+            scene,
+            params,
+            perception="depth",
+            width=160,
+            height=120,
+            perception_params=ONE_THREAD,
+            profile="paper",
         )
         runs[name] = (scene, result)
     return runs

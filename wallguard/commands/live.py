@@ -46,7 +46,7 @@ def say(line: str) -> None:
 
 def register(sub: Any) -> None:
     from wallguard.commands.process import _set_help
-    from wallguard.commands.sim import add_model_arguments
+    from wallguard.commands.sim import add_model_arguments, add_profile_argument
     from wallguard.runtime.help_texts import SPEC_HELP
     from wallguard.runtime.session import ROBOT_HELP, SENSOR_HELP
 
@@ -66,6 +66,7 @@ def register(sub: Any) -> None:
         help=f"the operator's intent: {SPEC_HELP}; default: the scene's for synthetic sensors, else keys",
     )
     add_model_arguments(parser)  # --params, --be, --layering, --damping
+    add_profile_argument(parser, default_text="the scene's [robot] profile, else create2")
     _set_help(
         parser,
         "--params",
@@ -286,6 +287,7 @@ def session_options(args: argparse.Namespace, inputs: LiveInputs) -> Any:
         stall_for=args.stall_for,
         replay_speed=args.replay_speed,
         virtual_time=bool(args.fast),
+        profile=getattr(args, "profile", None),
     )
 
 

@@ -45,7 +45,7 @@ def _positive_int(text: str) -> int:
 
 
 def register(sub: Any) -> None:
-    from wallguard.commands.sim import add_model_arguments
+    from wallguard.commands.sim import add_model_arguments, add_profile_argument
     from wallguard.runtime.help_texts import SPEC_HELP
 
     parser = sub.add_parser(
@@ -96,6 +96,7 @@ def register(sub: Any) -> None:
     parser.add_argument(
         "--speed-limit", type=float, default=0.5, help="largest corrected speed, m/s (default 0.5)"
     )
+    add_profile_argument(parser, default_text="create2")
     parser.add_argument(
         "--rerun", type=Path, metavar="FILE.rrd", help="also record the run for the rerun viewer"
     )
@@ -177,6 +178,8 @@ def _identity(args: argparse.Namespace, params: Any, recording_id: str) -> dict[
         "limit": args.limit,
         "rerun": str(args.rerun.resolve()) if args.rerun else None,
         "recording_id": recording_id,
+        # a run with another profile is another run (absent: the default, as before)
+        **({"profile": args.profile} if getattr(args, "profile", None) else {}),
     }
 
 
@@ -342,7 +345,10 @@ def wire_loop(args: argparse.Namespace, prepared: Prepared) -> Wired:
     files and, with ``--rerun``, a recording; restored from the checkpoint on
     ``--resume``."""
     from wallguard import rerun_log
+    from wallguard.commands.sim import resolve_run_profile
+    from wallguard.runtime.guarding import guarding_for
     from wallguard.runtime.loop import Loop, LoopParams
+    from wallguard.runtime.multisensor import seen_sectors
     from wallguard.runtime.robot_backends import RecordedRobot
 
     robot = RecordedRobot()
@@ -352,8 +358,23 @@ def wire_loop(args: argparse.Namespace, prepared: Prepared) -> Wired:
         args, prepared.reader, prepared.first.sensor, prepared.perception_params
     )
     outputs = prepared.outputs
-    settings = LoopParams(speed_limit=args.speed_limit)
-    loop = Loop(perceiver, prepared.params, operator, robot, settings=settings, sinks=[outputs])
+    # the robot profile: the command clipped to it, the footprint, the safety layer
+    guarding = guarding_for(
+        resolve_run_profile(args), speed_limit=args.speed_limit, wheel_base=0.235
+    )
+    sensors = getattr(prepared.reader, "sensors", None) or {}
+    known = list(sensors.values()) if isinstance(sensors, dict) else []
+    settings = guarding.loop_settings(LoopParams(speed_limit=args.speed_limit))
+    loop = Loop(
+        perceiver,
+        prepared.params,
+        operator,
+        robot,
+        settings=settings,
+        sinks=[outputs],
+        seen_sectors=seen_sectors(known or [prepared.first.sensor]),
+        **guarding.loop_arguments(),
+    )
     wired = Wired(loop, robot, nominal, has_poses)
     if args.rerun is not None:
         wired.recording = rerun_log.to_file(outputs.rerun_part(), prepared.recording_id)

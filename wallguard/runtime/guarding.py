@@ -232,7 +232,8 @@ def footprint_clearances(
     """(T,) metres: the smallest signed clearance between the profile's footprint at each of
     ``poses`` ((T, 3) x, y, theta) at ``times`` ((T,) s) and the scene's obstacles and
     drop-offs; negative on contact; NaN without any. Points and circles are exact, boxes,
-    drop-offs and meshes through their outlines every 5 mm."""
+    drop-offs and meshes through their outlines every 5 mm (a corner between two outline
+    points of a straight edge is off by at most 2.5 mm)."""
     from interfaces.scene import CircleObstacle, PointObstacle
     from wallguard.evaluation.world import World
 
@@ -243,34 +244,50 @@ def footprint_clearances(
     if world.count == 0 or len(poses) == 0:
         return out
     fp = profile.footprint
-    centres, radii, moving_c, samples, moving_s = [], [], [], [], []
+    rows, radii, speeds = [], [], []
     for k, o in enumerate(scene.obstacles):
-        if isinstance(o, PointObstacle):
-            centres.append(o.position)
-            radii.append(0.0)
-            moving_c.append(world.velocities[k])
-        elif isinstance(o, CircleObstacle):
-            centres.append(o.center)
-            radii.append(o.radius)
-            moving_c.append(world.velocities[k])
+        if isinstance(o, (PointObstacle, CircleObstacle)):
+            rows.append(o.position if isinstance(o, PointObstacle) else o.center)
+            radii.append(o.radius if isinstance(o, CircleObstacle) else 0.0)
+            speeds.append(world.velocities[k])
     pts, owner = world.surface_samples(0.0, 0.005)
-    kinds = [isinstance(o, (PointObstacle, CircleObstacle)) for o in scene.obstacles]
-    kinds += [False] * (world.count - len(scene.obstacles))
-    keep = ~np.asarray(kinds, dtype=bool)[owner.astype(np.int64)]
-    samples = pts[keep]
-    moving_s = world.velocities[owner.astype(np.int64)[keep]]
-    c = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
-    r = np.asarray(radii, dtype=np.float64)
-    vc = np.asarray(moving_c, dtype=np.float64).reshape(-1, 2)
-    for row, (pose, t) in enumerate(zip(poses, times)):
-        p = (float(pose[0]), float(pose[1]), float(pose[2]))
-        best = math.inf
-        if len(c):
-            best = float((fp.signed_distance(p, c + t * vc) - r).min())
-        if len(samples):
-            best = min(best, float(fp.signed_distance(p, samples + t * moving_s).min()))
-        out[row] = best
+    exact = np.array(
+        [isinstance(o, (PointObstacle, CircleObstacle)) for o in scene.obstacles]
+        + [False] * (world.count - len(scene.obstacles)),
+        dtype=bool,
+    )
+    index = owner.astype(np.int64)
+    keep = ~exact[index]
+    points = np.concatenate([np.asarray(rows, dtype=np.float64).reshape(-1, 2), pts[keep]])
+    velocity = np.concatenate(
+        [np.asarray(speeds, dtype=np.float64).reshape(-1, 2), world.velocities[index[keep]]]
+    )
+    grow = np.concatenate([np.asarray(radii, dtype=np.float64), np.zeros(int(keep.sum()))])
+    chunk = max(1, 2_000_000 // max(len(points), 1))
+    for first in range(0, len(poses), chunk):
+        p = poses[first : first + chunk]
+        t = times[first : first + chunk]
+        at = points[None, :, :] + t[:, None, None] * velocity[None, :, :]
+        out[first : first + chunk] = (_signed_distance(fp, p, at) - grow[None, :]).min(axis=1)
     return out
+
+
+def _signed_distance(footprint: Any, poses: FloatArray, points: FloatArray) -> FloatArray:
+    """(T, N) metres from the footprint at each of ``poses`` (T, 3) to ``points`` (T, N, 2)
+    (negative inside): the exact signed distance of a circle or a rectangle."""
+    c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+    dx = points[:, :, 0] - poses[:, None, 0]
+    dy = points[:, :, 1] - poses[:, None, 1]
+    centre = footprint.centre_base
+    lx = c * dx + s * dy - centre[0]
+    ly = -s * dx + c * dy - centre[1]
+    if footprint.shape == "circle":
+        return np.asarray(np.hypot(lx, ly) - footprint.radius)
+    qx = np.abs(lx) - footprint.length / 2.0
+    qy = np.abs(ly) - footprint.width / 2.0
+    outside = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0))
+    inside = np.minimum(np.maximum(qx, qy), 0.0)
+    return np.asarray(outside + inside)
 
 
 __all__ = [

@@ -126,6 +126,9 @@ class SessionOptions:
         stall_at, stall_for: fault injection of the synthetic sensor, seconds.
         replay_speed: bag / seq replay speed (1 = real time).
         virtual_time: run a simulated robot on a virtual clock (as fast as it goes).
+        profile: the robot profile (a profile, a shipped name or a TOML file; None: the
+            scene's ``[robot] profile``, else ``create2``): the run's avoidance is built
+            from it (:func:`wallguard.runtime.guarding.guarding_for`).
     """
 
     params: ImpedanceParams
@@ -144,6 +147,7 @@ class SessionOptions:
     stall_for: float = math.inf
     replay_speed: float = 1.0
     virtual_time: bool = False
+    profile: Any = None
 
 
 class Session:
@@ -209,6 +213,13 @@ class Session:
         if options.perception == "oracle" and self.scene is None:
             message = "--perception oracle needs --sensor synthetic:SCENE (the exact obstacles come from the scene)"
             raise SessionError(message)
+        from wallguard.runtime.guarding import guarding_for, resolve_profile
+
+        self.profile = resolve_profile(options.profile, self.scene)
+        wheel_base = self.scene.robot.wheel_base if self.scene is not None else 0.235
+        self.guarding = guarding_for(
+            self.profile, speed_limit=options.loop.speed_limit, wheel_base=wheel_base
+        )
         try:
             self.robot = self._robot()
             self._closers.append(self.robot.close)
@@ -224,8 +235,11 @@ class Session:
                 options.params,
                 self.operator,
                 self.robot,
-                settings=options.loop,
+                settings=self.guarding.loop_settings(options.loop),
                 sinks=sinks or [],
+                seen_sectors=self.seen_sectors,
+                virtual_time=options.virtual_time,
+                **self.guarding.loop_arguments(),
             )
         except BaseException:
             self.close()
@@ -247,11 +261,14 @@ class Session:
         pose = self._start_pose()
         if spec.kind == "sim":
             wheel_base = self.scene.robot.wheel_base if self.scene is not None else 0.235
-            return SimRobot(
-                pose,
-                DiffDriveParams(wheel_base=wheel_base, max_wheel_speed=0.5),
-                start_time=self.clock.now(),
+            tracker = self.guarding.tracker
+            # the Create 2's wheels (0.5 m/s); braking as the profile's tracker allows
+            drive = DiffDriveParams(
+                wheel_base=wheel_base,
+                max_wheel_speed=0.5,
+                max_wheel_accel=tracker.max_wheel_accel if tracker is not None else 1.0,
             )
+            return SimRobot(pose, drive, start_time=self.clock.now())
         if spec.kind == "emulator":
             robot, self.emulator = emulated_create2(self.scene, pose=pose)
             return robot
@@ -388,8 +405,13 @@ class Session:
         )
 
         if self.options.perception == "oracle":
+            from wallguard.runtime.guarding import OutlinePerceiver, needs_outline
+
             assert self.scene is not None
-            return OraclePerceiver(self.scene, self.robot.true_pose)
+            oracle = OraclePerceiver(self.scene, self.robot.true_pose)
+            if needs_outline(self.profile, self.scene):
+                return OutlinePerceiver(oracle, self.scene, self.robot.true_pose)
+            return oracle
         if getattr(self, "_several_sensors", False):
             # e.g. front and rear scanners; each known sensor's pipeline is built and
             # compiled now, not on its first frame while the robot moves
@@ -476,6 +498,8 @@ def closed_loop_summary(
     perception: str = "depth",
     control_period: float | None = None,
     speed_limit: float | None = None,
+    profile: str | None = None,
+    guard: Any = None,
 ) -> dict[str, Any]:
     """The run's summary in the one schema of every simulated run (``wallguard.sim``,
     docs/simulation.md) from its ticks: true poses, commanded velocities, forces."""
@@ -502,6 +526,11 @@ def closed_loop_summary(
         limit=speed_limit if speed_limit is not None else r.max_speed,
         requested=nominal_velocity(scene, start),
         end=report.reason,
+        # a guard that acted says so in its ticks (a live run's summary reads them so)
+        guard=guard
+        if guard is not None or not any(t.guard_reason != "off" for t in ticks)
+        else True,
+        profile=profile,
     )
     if not ticks:
         return strict_json(
@@ -537,10 +566,12 @@ def simulate_perceived(
     duration: float | None = None,
     speed_limit: float = 0.5,
     perception_params: Any = None,
+    profile: Any = None,
 ) -> ClosedLoopResult:
     """The scene on a virtual clock with the camera rendered at the simulated robot's pose
     and perception in the loop (or the exact obstacles), a differential-drive robot
-    tracking the corrected velocity (eqs. 11-13); stops at the goal."""
+    tracking the corrected velocity (eqs. 11-13); stops at the goal. ``profile``: the
+    robot profile (None: the scene's, else ``create2``; ``"paper"``: the model alone)."""
     from wallguard.runtime.loop import LoopParams
 
     options = SessionOptions(
@@ -558,6 +589,7 @@ def simulate_perceived(
             speed_limit=min(speed_limit, scene.robot.max_speed), frame_period=1.0 / rate
         ),
         virtual_time=True,
+        profile=profile,
     )
     ticks: list[Tick] = []
     with Session(
@@ -567,13 +599,17 @@ def simulate_perceived(
         scene=scene,
     ) as session:
         report = session.run(scene.duration if duration is None else duration, on_tick=ticks.append)
+        limit = session.loop.settings.speed_limit
+        chosen, guard = session.profile, session.guarding.guard
     summary = closed_loop_summary(
         scene,
         ticks,
         report,
         perception=perception,
         control_period=1.0 / rate,
-        speed_limit=options.loop.speed_limit,
+        speed_limit=limit,
+        profile=chosen.name,
+        guard=guard,
     )
     return ClosedLoopResult(ticks, report, summary)
 
