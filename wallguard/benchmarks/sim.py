@@ -2,8 +2,10 @@
 
 Times ``wallguard.sim.simulate`` - the one loop on a virtual clock, the paper's point
 mass, exact obstacles, 1 ms model sub-steps in the compiled kernel - on the paper's two
-experiments and the shipped cluttered room (13 obstacles), then its cost against the
-number of obstacles (1, 4, 16, 64 pillars beside the path) and against simulated time.
+experiments and the shipped cluttered room (13 obstacles), each with the model alone
+(the ``paper`` profile) and with a profile's safety layer as guard (``--guard``, default
+create2), then its cost against the number of obstacles (1, 4, 16, 64 pillars beside the
+path) and against simulated time, both ways.
 Each figure is the median of ``--repeats`` runs in CPU seconds of this process (one core;
 ``time.process_time``, so other load on a shared machine counts less than in wall time,
 which is printed too). The figures the speed must not cost are checked alongside: exp 1's
@@ -141,7 +143,7 @@ def head_on_error() -> float:
         duration=12.0,
         dt=0.01,
     )
-    trajectory = simulate(scene, params).trajectory
+    trajectory = simulate(scene, params, profile="paper").trajectory
     t, x = trajectory[:, 0], trajectory[:, 1]
     t_entry = (x_obstacle - layer.radius) / v_e
     m, b, k = layer.mass[0], layer.damping[0], layer.stiffness[0]
@@ -164,6 +166,25 @@ def head_on_error() -> float:
     return float(np.abs(penetration[:end] - expected[:end]).max())
 
 
+def _row(cpu: float, wall: float, result: Any) -> dict[str, Any]:
+    s = result.summary
+    simulated = float(s["time_s"])
+    return {
+        "simulated_s": simulated,
+        "frames": s["frames"],
+        "cpu_s": cpu,
+        "wall_s": wall,
+        "real_time_factor": simulated / cpu if cpu > 0 else math.inf,
+        "real_time_factor_wall": simulated / wall if wall > 0 else math.inf,
+        "us_per_frame": cpu / max(s["frames"], 1) * 1e6,
+        "control_period_s": s["control_period_s"],
+        "model_substep_s": s["model_substep_s"],
+        "time_to_goal_s": s["time_to_goal_s"],
+        "min_clearance_m": s["min_clearance_m"],
+        "stop_time_s": s["stop_time_s"],
+    }
+
+
 def run(args: argparse.Namespace) -> int:
     from avoidance import resolve_params
     from datasets.scene import load_scene
@@ -175,6 +196,9 @@ def run(args: argparse.Namespace) -> int:
     counts = [int(c) for c in _counts(args.obstacles, "--obstacles", integer=True)]
     durations = _counts(args.durations, "--durations", integer=False)
     guard_profile = None if args.guard.lower() == "none" else args.guard
+    # the model alone is the paper profile (its safety layer off); the guarded runs use
+    # the named profile (its safety layer after the model, as in every command)
+    variants: list[tuple[str, Any]] = [("model", "paper")]
     if guard_profile is not None:
         from avoidance.safety import load_profile
 
@@ -183,6 +207,10 @@ def run(args: argparse.Namespace) -> int:
         except (OSError, ValueError) as exc:
             message = f"--guard {guard_profile!r}: {exc}"
             raise ValidationError(message) from exc
+        if not profile.safety.enabled:
+            message = f"--guard {guard_profile!r}: that profile's safety layer is off"
+            raise ValidationError(message)
+        variants.append((f"guard:{guard_profile}", profile))
 
     figures: dict[str, Any] = {
         "machine": {
@@ -197,50 +225,31 @@ def run(args: argparse.Namespace) -> int:
         "target_real_time": TARGET_REAL_TIME,
     }
 
-    print("scene              sim s  frames   cpu s   wall s  x real time (cpu)  us/frame")
+    print(
+        "scene           run            sim s  frames   cpu s   wall s"
+        "  x real time (cpu, wall)  us/frame"
+    )
     scenes: dict[str, Any] = {}
-
-    def line(name: str, cpu: float, wall: float, result: Any) -> dict[str, Any]:
-        s = result.summary
-        simulated = float(s["time_s"])
-        row = {
-            "simulated_s": simulated,
-            "frames": s["frames"],
-            "cpu_s": cpu,
-            "wall_s": wall,
-            "real_time_factor": simulated / cpu if cpu > 0 else math.inf,
-            "real_time_factor_wall": simulated / wall if wall > 0 else math.inf,
-            "us_per_frame": cpu / max(s["frames"], 1) * 1e6,
-            "control_period_s": s["control_period_s"],
-            "model_substep_s": s["model_substep_s"],
-            "time_to_goal_s": s["time_to_goal_s"],
-            "min_clearance_m": s["min_clearance_m"],
-            "stop_time_s": s["stop_time_s"],
-        }
-        print(
-            f"{name:17s} {simulated:6.2f} {s['frames']:7d} {cpu:7.3f} {wall:8.3f}"
-            f" {row['real_time_factor']:12.0f}x {row['us_per_frame']:13.0f}"
-        )
-        return row
-
+    results: dict[str, Any] = {}
     for name in ("paper_exp1", "paper_exp2", "cluttered_room"):
         scene = load_scene(name)
         params = resolve_params(scene.params)
-        cpu, wall, result = _timed(lambda s=scene, p=params: simulate(s, p), repeats)
-        scenes[name] = line(name, cpu, wall, result)
-        if name == "paper_exp2":
-            scenes[name]["rest_distance_m"] = 2.0 - float(result.trajectory[-1, 1])
-    if guard_profile is not None:
-        from avoidance.safety import SafetyLayer
-
-        scene = load_scene("cluttered_room")
-        params = resolve_params(scene.params)
-        cpu, wall, result = _timed(
-            lambda: simulate(scene, params, guard=SafetyLayer(profile)), repeats
-        )
-        row = line(f"cluttered+{guard_profile}", cpu, wall, result)
-        row["guard"] = result.summary["guard"]
-        scenes[f"cluttered_room+guard:{guard_profile}"] = row
+        for variant, chosen in variants:
+            cpu, wall, result = _timed(
+                lambda s=scene, p=params, c=chosen: simulate(s, p, profile=c), repeats
+            )
+            row = _row(cpu, wall, result)
+            key = name if variant == "model" else f"{name}+{variant}"
+            if variant != "model":
+                row["guard"] = result.summary["guard"]
+            scenes[key] = row
+            results[key] = result
+            print(
+                f"{name:15s} {variant:14s} {row['simulated_s']:6.2f} {row['frames']:7d}"
+                f" {cpu:7.3f} {wall:8.3f} {row['real_time_factor']:9.0f}x"
+                f" {row['real_time_factor_wall']:6.0f}x {row['us_per_frame']:13.0f}"
+            )
+    scenes["paper_exp2"]["rest_distance_m"] = 2.0 - float(results["paper_exp2"].trajectory[-1, 1])
     figures["scenes"] = scenes
 
     error = head_on_error()
@@ -253,49 +262,72 @@ def run(args: argparse.Namespace) -> int:
         "head_on_ode_max_error_m": error,
     }
     print(
-        f"\npaper: exp 1 at the goal at {exp1['time_to_goal_s']} s (min clearance "
-        f"{exp1['min_clearance_m']:.3f} m); exp 2 at rest from {exp2['stop_time_s']} s, "
-        f"{exp2['rest_distance_m']:.3f} m from the obstacle; head-on vs. ODE "
-        f"{error * 1e3:.3f} mm (limit 2 mm)"
+        f"\npaper (model alone): exp 1 at the goal at {exp1['time_to_goal_s']} s (min "
+        f"clearance {exp1['min_clearance_m']:.3f} m); exp 2 at rest from "
+        f"{exp2['stop_time_s']} s, {exp2['rest_distance_m']:.3f} m from the obstacle; "
+        f"head-on vs. ODE {error * 1e3:.3f} mm (limit 2 mm)"
     )
 
-    print("\nobstacles  sim s  cpu s   us/frame  x real time (cpu)")
+    print("\nobstacles  run            sim s  cpu s   us/frame  x real time (cpu)")
     scaling: list[dict[str, Any]] = []
     for count in counts:
         scene = pillar_scene(count, 10.0)
         params = resolve_params(scene.params)
-        cpu, wall, result = _timed(lambda s=scene, p=params: simulate(s, p), repeats)
-        simulated = float(result.summary["time_s"])
-        us = cpu / max(result.summary["frames"], 1) * 1e6
-        scaling.append(
-            {"obstacles": count, "simulated_s": simulated, "cpu_s": cpu, "us_per_frame": us}
-        )
-        print(f"{count:9d} {simulated:6.1f} {cpu:6.3f} {us:10.0f} {simulated / cpu:12.0f}x")
-    print("\nsimulated s  cpu s   cpu per simulated s (ms)")
+        for variant, chosen in variants:
+            cpu, wall, result = _timed(
+                lambda s=scene, p=params, c=chosen: simulate(s, p, profile=c), repeats
+            )
+            simulated = float(result.summary["time_s"])
+            us = cpu / max(result.summary["frames"], 1) * 1e6
+            scaling.append(
+                {
+                    "obstacles": count,
+                    "run": variant,
+                    "simulated_s": simulated,
+                    "cpu_s": cpu,
+                    "wall_s": wall,
+                    "us_per_frame": us,
+                    "real_time_factor": simulated / cpu if cpu > 0 else math.inf,
+                }
+            )
+            print(
+                f"{count:9d}  {variant:14s} {simulated:5.1f} {cpu:6.3f} {us:10.0f}"
+                f" {simulated / cpu:12.0f}x"
+            )
+    print("\nsimulated s  run            cpu s  cpu per simulated s (ms)")
     timeline: list[dict[str, Any]] = []
     for duration in durations:
         scene = pillar_scene(16, duration)
         params = resolve_params(scene.params)
-        cpu, wall, result = _timed(lambda s=scene, p=params: simulate(s, p), repeats)
-        simulated = float(result.summary["time_s"])
-        timeline.append(
-            {
-                "simulated_s": simulated,
-                "obstacles": 16,
-                "cpu_s": cpu,
-                "cpu_ms_per_simulated_s": cpu / simulated * 1e3,
-            }
-        )
-        print(f"{simulated:11.1f} {cpu:6.3f} {cpu / simulated * 1e3:10.2f}")
+        for variant, chosen in variants:
+            cpu, wall, result = _timed(
+                lambda s=scene, p=params, c=chosen: simulate(s, p, profile=c), repeats
+            )
+            simulated = float(result.summary["time_s"])
+            timeline.append(
+                {
+                    "simulated_s": simulated,
+                    "obstacles": 16,
+                    "run": variant,
+                    "cpu_s": cpu,
+                    "wall_s": wall,
+                    "cpu_ms_per_simulated_s": cpu / simulated * 1e3,
+                }
+            )
+            print(f"{simulated:11.1f}  {variant:14s} {cpu:6.3f} {cpu / simulated * 1e3:10.2f}")
     figures["obstacle_scaling"] = scaling
     figures["time_scaling"] = timeline
-    slowest = min(
-        scenes[k]["real_time_factor"] for k in ("paper_exp1", "paper_exp2", "cluttered_room")
-    )
+    headline = [
+        k for k in scenes if k.split("+")[0] in ("paper_exp1", "paper_exp2", "cluttered_room")
+    ]
+    slowest_key = min(headline, key=lambda k: scenes[k]["real_time_factor"])
+    slowest = scenes[slowest_key]["real_time_factor"]
     figures["slowest_real_time_factor"] = slowest
+    figures["slowest_run"] = slowest_key
     print(
-        f"\nslowest of the paper's runs and the cluttered room: {slowest:.0f}x real time "
-        f"(target >= {TARGET_REAL_TIME:.0f}x); machine load {os.getloadavg()[0]:.2f}, "
+        f"\nslowest of the paper's runs and the cluttered room, alone and guarded: "
+        f"{slowest:.0f}x real time ({slowest_key}; target >= {TARGET_REAL_TIME:.0f}x); "
+        f"machine load {os.getloadavg()[0]:.2f}, "
         f"sum(range(1000)) {figures['machine']['python_sum_range_1000_us']:.1f} us"
     )
     if args.json is not None:
