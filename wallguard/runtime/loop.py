@@ -488,7 +488,11 @@ class Loop:
             turn_limit = float(getattr(decision, "max_angular_speed", math.inf))
             velocity = np.asarray(decision.velocity, dtype=np.float64).reshape(2).copy()
             emergency = bool(decision.emergency)
-            limited = bool(decision.limited) or not np.array_equal(velocity, model_velocity)
+            limited = bool(
+                decision.limited
+                or velocity[0] != model_velocity[0]
+                or velocity[1] != model_velocity[1]
+            )
             reason = str(decision.reason)
             if limited:
                 profile = None  # the robot holds the guard's velocity, not the model's path
