@@ -272,13 +272,10 @@ class Tick:
 
 def base_to_world(pose: Pose, points_base: npt.ArrayLike) -> FloatArray:
     """(P, 2) points, metres, robot base frame -> odometry frame at ``pose`` (x, y, theta)."""
-    from wallguard.runtime.geometry_kernels import rigid_transform
-
-    p = np.ascontiguousarray(points_base, dtype=np.float64).reshape(-1, 2)
-    out = np.empty_like(p)
-    theta = float(pose[2])
-    rigid_transform(p, float(pose[0]), float(pose[1]), math.cos(theta), math.sin(theta), out)
-    return out
+    p = np.asarray(points_base, dtype=np.float64).reshape(-1, 2)
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    base2world = np.array([[c, -s], [s, c]])
+    return p @ base2world.T + np.array(pose[:2])
 
 
 def rotate_to_world(theta: float, vectors_base: npt.ArrayLike) -> FloatArray:
