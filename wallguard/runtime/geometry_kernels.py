@@ -1,7 +1,7 @@
 """Compiled nearest points and clearances of primitive footprints (numba, cached):
 the inner loops of :class:`wallguard.runtime.perceivers.SceneGeometry`; and the two
 per-frame steps of a simulation that numpy spends a dozen small calls on: a planar
-frame change of a point set (:func:`rigid_transform`) and the point mass's path along
+frame change of a point set (:func:`inverse_rigid_transform`) and the point mass's path along
 its sub-step velocities (:func:`integrate_path`).
 
 Footprints are points (kind 0), circles (1, ``radius``) and boxes (2, half sizes
@@ -101,23 +101,12 @@ def signed_distances(
 
 
 @nb.njit(cache=True, nogil=True)
-def rigid_transform(
-    points: FloatArray, tx: float, ty: float, c: float, s: float, out: FloatArray
-) -> None:
-    """``out[k] = R points[k] + (tx, ty)`` for (P, 2) points, R the rotation whose cosine
-    and sine are ``c``, ``s`` (``out`` may be ``points``)."""
-    for k in range(points.shape[0]):
-        x, y = points[k, 0], points[k, 1]
-        out[k, 0] = c * x - s * y + tx
-        out[k, 1] = s * x + c * y + ty
-
-
-@nb.njit(cache=True, nogil=True)
 def inverse_rigid_transform(
     points: FloatArray, tx: float, ty: float, c: float, s: float, out: FloatArray
 ) -> None:
-    """``out[k] = R^T (points[k] - (tx, ty))``, the inverse of :func:`rigid_transform`
-    (a world point into the frame of a robot at (tx, ty) heading atan2(s, c))."""
+    """``out[k] = R^T (points[k] - (tx, ty))``, R the rotation whose cosine and sine are
+    ``c``, ``s``: world points into the frame of a robot at (tx, ty) heading atan2(s, c)
+    (``out`` may be ``points``)."""
     for k in range(points.shape[0]):
         x, y = points[k, 0] - tx, points[k, 1] - ty
         out[k, 0] = x * c + y * s
@@ -156,6 +145,5 @@ __all__ = [
     "integrate_path",
     "inverse_rigid_transform",
     "nearest_points",
-    "rigid_transform",
     "signed_distances",
 ]
