@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -224,6 +225,17 @@ _NO_FORCE_ARG: tuple[float, float] = (0.0, 0.0)
 _NO_FORCE: FloatArray = np.zeros(2)
 
 
+#: The compiled sub-step loop, once loaded (importing it loads numba: on the first step).
+_SUBSTEPS: list[Any] = []
+
+
+def _load_substeps() -> Any:
+    from avoidance.kernels import substeps
+
+    _SUBSTEPS.append(substeps)
+    return substeps
+
+
 def _vector2(value: npt.ArrayLike) -> FloatArray:
     return np.asarray(value, dtype=np.float64).reshape(2)
 
@@ -368,8 +380,7 @@ class ImpedanceController:
         h: float,
         n_sub: int,
     ) -> CorrectionResult:
-        from avoidance.kernels import substeps
-
+        substeps = _SUBSTEPS[0] if _SUBSTEPS else _load_substeps()
         p = len(x_o)
         n_layers = len(self._radii)
         s = self.state

@@ -384,6 +384,10 @@ class OraclePerceiver:
         self._velocities = self.geometry.velocity
         self._all = np.arange(self.geometry.count)
         self._direct = math.isinf(self.max_range) and len(self.geometry.meshes) == 0
+        if self._direct:
+            from wallguard.runtime.geometry_kernels import inverse_rigid_transform, nearest_points
+
+            self._kernels = (nearest_points, inverse_rigid_transform)
 
     def _seen(self, t: float, pose: Pose) -> tuple[npt.NDArray[np.intp], FloatArray]:
         """Indices of the footprints within range and their nearest points (world)."""
@@ -435,8 +439,7 @@ class OraclePerceiver:
         if self._direct:
             # the simulator's case (every footprint a primitive, no range limit): the
             # nearest points and their frame change in two compiled calls, no index set
-            from wallguard.runtime.geometry_kernels import inverse_rigid_transform, nearest_points
-
+            nearest_points, inverse_rigid_transform = self._kernels
             g = self.geometry
             x, y, theta = float(seen_from[0]), float(seen_from[1]), float(seen_from[2])
             nearest_base = np.empty((g.count, 2))

@@ -119,6 +119,10 @@ class PointMassRobot:
     ) -> None:
         self._x, self._y, self._theta = (float(v) for v in pose)
         self.log: list[FloatArray] | None = [] if log else None
+        if log:
+            from wallguard.runtime.geometry_kernels import integrate_path
+
+            self._integrate = integrate_path
         self._v = (float(velocity[0]), float(velocity[1]))
         self._t = float(start_time)
         self._profile = np.array([self._v], dtype=np.float64)
@@ -177,10 +181,8 @@ class PointMassRobot:
         if k == 0 and self._segment_left == step and abs(remaining - len(path) * step) <= 1e-9:
             # the common case: the clock moved on by exactly the profile's length
             if self.log is not None:
-                from wallguard.runtime.geometry_kernels import integrate_path
-
                 rows = np.empty((len(path), 6))
-                integrate_path(path, step, self._t, self._x, self._y, self._theta, rows)
+                self._integrate(path, step, self._t, self._x, self._y, self._theta, rows)
                 self.log.append(rows)
                 self._x, self._y = float(rows[-1, 1]), float(rows[-1, 2])
             else:
