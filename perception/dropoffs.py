@@ -7,10 +7,14 @@ evidence of a drop-off when
 
 * it returns a point more than ``min_drop`` below the floor (the lower level of a step,
   seen past its edge: its ray passed over the edge, so E lies just beyond it), or
-* it returns nothing, or nothing within the sensor's range, although its ray meets the
-  floor within range at an incidence angle no flatter than ``max_incidence`` (a
-  stairwell too deep to return, a black hole); flatter rays are left out, since stereo
-  and structured-light cameras lose a grazing floor anyway.
+* with ``no_return`` (off by default), it returns nothing, or nothing within the
+  sensor's range, although its ray meets the floor within range at an incidence angle
+  no flatter than ``max_incidence`` (a stairwell too deep to return, a black hole);
+  flatter rays are left out, since stereo and structured-light cameras lose a grazing
+  floor anyway. Off by default because real cameras have large holes of their own: on
+  the shared real Kinect and TUM frames (``tests/perception/test_real_frames.py``) the
+  infrared shadows and dark patches on the floor became drop-offs. A stairwell is still
+  found by the returns from its lower level or walls below the floor.
 
 A pixel that returns the floor (within ``min_drop``) is floor seen; one that returns a
 point above it is an occluder (an obstacle, seen by the obstacle pipeline) and counts
@@ -110,6 +114,9 @@ class DropoffParams:
         min_extent: metres; a drop-off's evidence must span at least this much in x or y.
         max_walk: evidence or unknown samples (no return at grazing incidence) crossed
             at most when bounding the edge from the evidence towards the robot.
+        no_return: a steep ray that returns nothing is evidence (a stairwell too deep
+            to return, a black hole); false: only returns below the floor count (for
+            sensors with large holes of their own, such as a Kinect's infrared shadows).
     """
 
     enabled: bool = True
@@ -123,12 +130,14 @@ class DropoffParams:
     min_cluster_points: int = 16
     min_extent: float = 0.08
     max_walk: int = 2
+    no_return: bool = False
 
     def __post_init__(self) -> None:
         w = "PerceptionParams.dropoffs"
-        if not isinstance(self.enabled, bool):
-            message = f"{w}.enabled must be true or false, got {self.enabled!r}"
-            raise ParameterError(message)
+        for name in ("enabled", "no_return"):
+            if not isinstance(getattr(self, name), bool):
+                message = f"{w}.{name} must be true or false, got {getattr(self, name)!r}"
+                raise ParameterError(message)
         num: dict[str, Any] = {"error": ParameterError}
         check_number(f"{w}.min_drop", self.min_drop, low=0.0, low_open=True, high=1.0, **num)
         check_number(f"{w}.max_range", self.max_range, low=0.0, low_open=True, high=50.0, **num)
@@ -270,6 +279,7 @@ def dropoff_cells(
     nearer: Any,
     dz: Any,
     steep: Any,
+    no_return: bool,
     max_walk: int,
     min_block_points: int,
     min_fraction: float,
@@ -291,6 +301,7 @@ def dropoff_cells(
     Args:
         depth: (H, W) raw depth (uint16 units of ``inv_scale`` m, or float metres).
         tz, v ... steep: the :class:`FloorLattice` of this camera pose.
+        no_return: whether a steep ray without a return is evidence (else unknown).
         max_walk: evidence or unknown samples crossed at most towards the robot.
         state: (n,) int8 scratch.
         counts: (blocks, 2) int32 samples (evidence plus floor seen) and evidence per
@@ -316,7 +327,7 @@ def dropoff_cells(
         z = np.float32(depth[v[i], u[i]]) * sc
         height = tz32 + z * dz[i]
         if (not z > f0) | (z > zmax32):  # 0, NaN or beyond the range: no return
-            state[i] = 2 if steep[i] else 3
+            state[i] = 2 if no_return and steep[i] else 3
         elif (z < zmin32) | (height > drop32):
             state[i] = 0  # an occluder: above the floor, or nearer than the minimum range
         elif height < -drop32:
@@ -469,7 +480,7 @@ class DropoffDetector:
         n = dropoff_cells(
             depth, inv_scale, zmin, zmax, p.min_drop, lt.tz,
             lt.v, lt.u, lt.keys, lt.ex, lt.ey, lt.d2, lt.nearer, lt.dz, lt.steep,
-            p.max_walk, p.min_cell_points, p.min_fraction,
+            p.no_return, p.max_walk, p.min_cell_points, p.min_fraction,
             self._state(lt.v.size), self._counts, self._stats, self._touched, self._chosen,
         )  # fmt: skip
         n_good, n_weak, n_floor = n

@@ -54,6 +54,7 @@ Parameter file (TOML; every field optional, defaults shown)::
     min_cluster_points = 16    # evidence samples per drop-off
     min_extent = 0.08          # m, a drop-off spans at least this in x or y
     max_walk = 2               # unknown samples crossed when bounding the edge towards the robot
+    no_return = false          # a steep ray returning nothing is evidence too (off: real cameras have holes)
 
     [hazards]                  # unconfirmed detections that may brake (perception.hazards)
     enabled = true

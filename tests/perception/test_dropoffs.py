@@ -180,3 +180,17 @@ def test_dropoff_parameters_load_from_a_toml_table_and_round_trip() -> None:
     assert PerceptionParams.from_dict(params.to_dict()) == params
     with pytest.raises(ParameterError, match=r"p.toml \[dropoffs\]: unknown field"):
         PerceptionParams.from_dict({"dropoffs": {"depth": 1.0}}, "p.toml")
+
+
+def test_with_no_return_on_a_hole_that_returns_nothing_is_a_dropoff() -> None:
+    """A hole the camera gets no return from (a black opening): the floor is missing
+    where it should be seen steeply. Found with ``no_return``; the lower level is set
+    beyond the sensor's range and its walls are cut away by making it wide."""
+    hole = {"kind": "box", "center": [1.5, 0.0], "size": [1.0, 6.0], "depth": 50.0}
+    camera = _camera(_scene([hole]), preset="ideal", seed=7)
+    frame = camera.frame((0.0, 0.0, 0.0), 0.0, 0)
+    depth = frame.depth.copy()
+    on = Pipeline(camera.sensor, PerceptionParams(dropoffs=DropoffParams(no_return=True)))
+    result = on.process(dataclasses.replace(frame, depth=depth))
+    assert result.dropoff_detections
+    assert 1.0 - _early(1.0) <= result.dropoff_detections[0].nearest[0] <= 1.0 + 0.005

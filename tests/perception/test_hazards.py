@@ -51,7 +51,9 @@ def test_an_obstacle_popping_into_view_is_a_hazard_on_its_first_frame(
     result = pipeline.process(full.frame((0.0, 0.0, 0.0), 5 / 30, 5))
     centre = np.array([distance + 0.15, 0.2])
     exact = centre * (1.0 - 0.15 / np.hypot(*centre))  # the pillar's point nearest the robot
-    near = [h for h in result.hazards if np.hypot(*(np.array(h.nearest) - exact)) < 0.1]
+    # (0.15 m: at 0.5 m the camera sees only the pillar's upper part, its nearest point
+    # a little off the footprint's)
+    near = [h for h in result.hazards if np.hypot(*(np.array(h.nearest) - exact)) < 0.15]
     assert near, f"no hazard near {exact}: {result.hazards}"
     # not a confirmed obstacle yet: confirmation still gates tracks and the model's forces
     assert not [o for o in result.obstacles if np.hypot(*(np.array(o.nearest) - exact)) < 0.1]
