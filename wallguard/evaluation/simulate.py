@@ -36,7 +36,7 @@ import numpy.typing as npt
 
 from avoidance import params_from_dict, resolve_params
 from avoidance.footprint import Footprint
-from avoidance.safety import SafetyDecision, SafetyLayer, SafetyRequest, load_profile
+from avoidance.safety import SafetyDecision, SafetyRequest
 from interfaces.errors import ValidationError
 from interfaces.scene import Scene
 from wallguard.evaluation.metrics import REST_SPEED, Outcome, run_metrics
@@ -44,6 +44,7 @@ from wallguard.evaluation.operators import make_operator
 from wallguard.evaluation.planner import PlannedPath, plan_path
 from wallguard.evaluation.world import World
 from wallguard.evaluation.zones import CollisionMonitor, ZonesParams
+from wallguard.runtime.guarding import Guarding, guarding_for, resolve_profile
 
 FloatArray = npt.NDArray[np.float64]
 Pose = tuple[float, float, float]
@@ -162,9 +163,18 @@ def make_guard(
         cls = ZonesGuard if perception == "oracle" else PerceivedZonesGuard
         return cls(world, scene.robot.radius, clock)
     if spec.guard:
-        loaded = load_profile(profile)
-        return SafetyLayer(replace(loaded, footprint=Footprint.circle(scene.robot.radius)))
+        return run_guarding(scene, profile).guard
     return None
+
+
+def run_guarding(scene: Scene, profile: str, wheel_base: float | None = None) -> Guarding:
+    """The ``wallguard`` controller's avoidance: the suite's profile (resolved as every
+    run resolves one, :func:`wallguard.runtime.guarding.resolve_profile`) with the scene's
+    disc as its footprint, built by :func:`wallguard.runtime.guarding.guarding_for` (the
+    command clipped to the profile's speed, the safety layer, the tracker's braking)."""
+    loaded = resolve_profile(profile)
+    disc = replace(loaded, footprint=Footprint.circle(scene.robot.radius))
+    return guarding_for(disc, speed_limit=scene.robot.max_speed, wheel_base=wheel_base)
 
 
 class _Run:
@@ -236,10 +246,21 @@ def run_one(
     world = World(scene)
     run = _Run(make_operator(operator, scene, seed, path=path))
     start = (r.x, r.y, r.theta)
+    # the wallguard controller is guarded the one way every run is: the command clipped to
+    # the profile's speed, the safety layer, the tracker braking at its emergency limit
+    guarding = (
+        run_guarding(scene, profile, r.wheel_base if robot == "diffdrive" else None)
+        if controller.guard
+        else None
+    )
+    speed_limit = guarding.speed_limit if guarding is not None else r.max_speed
     backend: Any
     tracker = None
     if robot == "pointmass":
         backend = PointMassRobot(start, (0.0, 0.0))
+    elif guarding is not None and guarding.tracker is not None:
+        tracker = guarding.tracker
+        backend = SimRobot(start, tracker.drive_params())
     else:
         from robot.diffdrive import DiffDriveParams
         from robot.tracker import TrackerParams
@@ -256,7 +277,11 @@ def run_one(
         source = depth_obstacle_source(scene, width=160, height=120, seed=seed)
         perceiver = SourcePerceiver(source, backend.true_pose)
     clock = [0.0]
-    guard = make_guard(controller, scene, profile, world, clock, perception)
+    guard = (
+        guarding.guard
+        if guarding is not None
+        else make_guard(controller, scene, profile, world, clock, perception)
+    )
     # none and zones discard the model's output; it still runs (the loop's one path)
     table = controller.params or resolve_params("paper-exp1").to_dict()
     params = params_from_dict(table, where=f"controller {controller.name!r} params")
@@ -268,13 +293,14 @@ def run_one(
         backend,
         tracker=tracker,
         settings=LoopParams(
-            speed_limit=r.max_speed,
+            speed_limit=speed_limit,
             frame_period=dt,
             max_step=max(0.2, 2.0 * dt),
             stall_timeout=max(0.15, 3.0 * dt),
         ),
         guard=guard,
         virtual_time=True,
+        model_points=guarding.model_points if guarding is not None else None,
     )
     frames = TickFrames()
     goal = np.asarray(r.goal, dtype=np.float64)
