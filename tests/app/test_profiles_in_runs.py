@@ -235,3 +235,26 @@ def test_the_wheelchairs_clearance_is_measured_from_its_rectangle():
     # turned by 90 degrees, the side is 0.33 m from the centre line
     side = np.array([[x - radius - 0.33 - 0.3, y, math.pi / 2]])
     assert footprint_clearances(scene, chair, side, np.zeros(1))[0] == pytest.approx(0.3, abs=1e-9)
+
+
+def test_the_running_safety_figures_equal_the_summary_of_every_tick():
+    # a live run keeps bounded memory: its figures come from RunningSafetyFigures
+    from wallguard.runtime.guarding import RunningSafetyFigures
+    from wallguard.sim import tick_safety_summary
+
+    # the chair starts close to a box in the cluttered room: it brakes as an emergency first
+    scene = load_scene("cluttered_room")
+    params = resolve_params(scene.params)
+    ticks = simulate(
+        scene, params, profile="wheelchair", duration=4.0, control_period=WHEELCHAIR_PERIOD
+    ).ticks
+    running = RunningSafetyFigures()
+    for tick in ticks:
+        running(tick)
+    expected = tick_safety_summary(ticks)
+    got = running.figures()
+    assert set(got) == set(expected)
+    for key, value in expected.items():
+        assert got[key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
+    assert expected["emergency_events"] >= 1 and expected["emergency_time_s"] > 0.0
+    assert expected["intervention"] > 0.0 and expected["rms_jerk_mps3"] > 0.0
