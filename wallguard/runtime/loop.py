@@ -468,17 +468,38 @@ class Loop:
             from avoidance.safety.contract import SafetyRequest
 
             age = 0.0 if self.virtual_time else max(0.0, self.clock() - arrival)
+            latency = age + self.settings.frame_period
+            guarded_points = obstacles_world
+            guard_operator = nominal.copy()
+            guard_profile = getattr(self.guard, "profile", None)
+            if guard_profile is not None and len(obstacles_world):
+                # moving obstacles also where they will be when the robot is at rest
+                from avoidance.safety.prediction import (
+                    stop_horizon,
+                    walks_into_footprint,
+                    with_predicted_positions,
+                )
+
+                horizon = stop_horizon(guard_profile, min(asked, limit), latency)
+                guarded_points = with_predicted_positions(
+                    obstacles_world, velocities_world, horizon
+                )
+                if walks_into_footprint(
+                    guard_profile, pose, obstacles_world, velocities_world, horizon
+                ):
+                    # someone walks into the robot whatever it does: hold it still
+                    guard_operator = np.zeros(2)
             decision = self.guard.step(
                 SafetyRequest(
                     dt=dt,
                     pose=pose,
-                    operator_velocity=nominal.copy(),
+                    operator_velocity=guard_operator,
                     model_velocity=model_velocity.copy(),
-                    obstacles_world=obstacles_world,
+                    obstacles_world=guarded_points,
                     hazards_world=np.asarray(perceived.hazards_world, dtype=np.float64).reshape(
                         -1, 2
                     ),
-                    latency=age + self.settings.frame_period,
+                    latency=latency,
                     seen_sectors=self.seen_sectors,
                 )
             )
