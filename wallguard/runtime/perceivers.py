@@ -98,12 +98,21 @@ class PipelinePerceiver:
         self._previous_pose = pose
         obstacles = tuple(result.obstacles)
         velocities_base = np.array([o.velocity for o in obstacles], dtype=np.float64).reshape(-1, 2)
+        # this frame's unconfirmed detections that passed the noise gate: they act on the
+        # safety layer's braking rule from the first frame (tracks still need confirming)
+        hazards = getattr(result, "hazards", ())
+        hazards_world = (
+            base_to_world(pose, np.array([h.nearest for h in hazards], dtype=np.float64))
+            if hazards
+            else np.zeros((0, 2))
+        )
         return Perceived(
             obstacles=obstacles,
             velocities_world=rotate_to_world(pose[2], velocities_base),
             timings=dict(result.timings),
             raw=result,
             remembered=frozenset(getattr(result, "remembered", ())),
+            hazards_world=hazards_world,
         )
 
 
