@@ -25,12 +25,16 @@ Each command period, in this order:
    (more than the emergency deceleration in one period) brakes along the previous
    direction instead, which by construction can always stop.
 
-The layer is pure numpy and keeps only the previous output velocity and acceleration.
+The layer keeps only the previous output velocity and acceleration. Its period runs in
+one compiled call (:mod:`avoidance.safety.kernels`, about 20 times faster than numpy on
+2-vectors); ``SafetyLayer(profile, compiled=False)`` runs this module's numpy code, the
+reference the compiled one is tested against (``tests/avoidance/test_safety_compiled.py``).
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -84,12 +88,17 @@ class SafetyLayer:
     Args:
         profile: the robot's footprint, limits and safety settings; with
             ``profile.safety.enabled = False`` the model's velocity passes untouched.
+        compiled: run each period in the compiled kernel (the default); False runs the
+            numpy reference (the same decisions, to rounding).
     """
 
-    def __init__(self, profile: RobotProfile) -> None:
+    def __init__(self, profile: RobotProfile, *, compiled: bool = True) -> None:
         self.profile = profile
+        self.compiled = compiled
         self._v = np.zeros(2)
         self._a = np.zeros(2)
+        self._kernel: tuple[FloatArray, Any, tuple[str, ...]] | None = None
+        self._forward = forward_sector(profile.safety.field_of_view)
 
     @property
     def velocity(self) -> FloatArray:
@@ -108,6 +117,88 @@ class SafetyLayer:
 
     def step(self, request: SafetyRequest) -> SafetyDecision:
         """One command period: the velocity the robot is commanded (see the module docstring)."""
+        if self.compiled and self.profile.safety.enabled:
+            return self._step_compiled(request)
+        return self._step_reference(request)
+
+    def _compiled(self) -> tuple[FloatArray, Any, tuple[str, ...]]:
+        """The profile's constants as the kernel reads them, the kernel and its reason
+        names (loaded on the first step: importing the layer does not load numba)."""
+        if self._kernel is None:
+            from avoidance.safety import kernels as k
+
+            footprint, limits, settings = (
+                self.profile.footprint,
+                self.profile.limits,
+                self.profile.safety,
+            )
+            packed = np.zeros(k.N_PARAMS)
+            packed[k.P_YIELD] = 1.0 if settings.yield_ else 0.0
+            packed[k.P_MAX_SPEED] = limits.max_speed
+            packed[k.P_LATENCY_BUDGET] = settings.latency_budget
+            packed[k.P_STOP_MARGIN] = settings.stop_margin
+            packed[k.P_SWEEP] = footprint.sweep_radius
+            packed[k.P_ANGULAR_DECEL] = limits.angular_deceleration
+            packed[k.P_MAX_ANGULAR] = limits.max_angular_speed
+            packed[k.P_COMFORT_ACCEL] = limits.comfort_acceleration
+            packed[k.P_COMFORT_JERK] = limits.comfort_jerk
+            packed[k.P_EMERGENCY_DECEL] = limits.emergency_deceleration
+            packed[k.P_RECTANGLE] = 0.0 if footprint.shape == "circle" else 1.0
+            packed[k.P_RADIUS] = footprint.radius
+            packed[k.P_HALF_X] = footprint.length / 2
+            packed[k.P_HALF_Y] = footprint.width / 2
+            packed[k.P_CENTRE_X : k.P_CENTRE_Y + 1] = footprint.centre_base
+            packed[k.P_ROTATION_SHARE] = ROTATION_SHARE
+            packed[k.P_SMALL_SPEED] = SMALL_SPEED
+            self._kernel = (packed, k.decide, k.REASONS)
+        return self._kernel
+
+    def _step_compiled(self, request: SafetyRequest) -> SafetyDecision:
+        """:meth:`step` in one compiled call (the inputs checked as the reference does)."""
+        constants, decide, reasons = self._compiled()
+        dt = request.dt
+        if not (isinstance(dt, float) and 0.0 < dt <= 10.0):
+            dt = check_number("SafetyRequest.dt (s)", dt, low=0.0, low_open=True, high=10.0)
+        model = _vector("model_velocity", request.model_velocity)
+        operator = _vector("operator_velocity", request.operator_velocity)
+        obstacles = _points("obstacles_world", request.obstacles_world)
+        hazards = _points("hazards_world", request.hazards_world)
+        points = obstacles if len(hazards) == 0 else np.concatenate([obstacles, hazards], axis=0)
+        pose = tuple(float(p) for p in request.pose)
+        if len(pose) != 3:
+            pose = (math.nan, math.nan, math.nan)  # a fault: the kernel stops the robot
+        sectors = (
+            self._forward if request.seen_sectors is None else check_sectors(request.seen_sectors)
+        )
+        previous = np.array((self._v[0], self._v[1], self._a[0], self._a[1]))
+        out = np.empty(9)
+        decide(
+            constants,
+            previous,
+            model,
+            operator,
+            pose[0],
+            pose[1],
+            pose[2],
+            float(dt),
+            float(request.latency),
+            np.ascontiguousarray(points),
+            np.ascontiguousarray(sectors),
+            _SEEN_STEPS,
+            out,
+        )
+        self._v, self._a = out[0:2].copy(), out[2:4].copy()
+        return SafetyDecision(
+            velocity=out[0:2].copy(),
+            emergency=bool(out[4]),
+            limited=bool(out[5]),
+            reason=reasons[int(out[6])],
+            max_angular_speed=float(out[7]),
+            clearance=float(out[8]),
+        )
+
+    def _step_reference(self, request: SafetyRequest) -> SafetyDecision:
+        """:meth:`step` in numpy, 2-vector by 2-vector: the reference."""
         dt = check_number("SafetyRequest.dt (s)", request.dt, low=0.0, low_open=True, high=10.0)
         model = _vector("model_velocity", request.model_velocity)
         operator = _vector("operator_velocity", request.operator_velocity)
@@ -138,9 +229,7 @@ class SafetyLayer:
             )
         x, y, theta = pose
         sectors = (
-            forward_sector(self.profile.safety.field_of_view)
-            if request.seen_sectors is None
-            else check_sectors(request.seen_sectors)
+            self._forward if request.seen_sectors is None else check_sectors(request.seen_sectors)
         )
         limits = self.profile.limits
         settings = self.profile.safety
