@@ -472,7 +472,8 @@ class Loop:
             guarded_points = obstacles_world
             guard_operator = nominal.copy()
             guard_profile = getattr(self.guard, "profile", None)
-            if guard_profile is not None and len(obstacles_world):
+            # (a scene whose obstacles all stand still has nothing to predict: skipped)
+            if guard_profile is not None and len(obstacles_world) and velocities_world.any():
                 # moving obstacles also where they will be when the robot is at rest
                 from avoidance.safety.prediction import (
                     stop_horizon,
