@@ -86,6 +86,9 @@ COMMAND_COLUMNS: tuple[str, ...] = (
     "n_obstacles",
     "nearest_m",
     "state",
+    "model_vx",
+    "model_vy",
+    "emergency",
 )
 
 
@@ -130,6 +133,8 @@ def command_row(tick: Tick) -> list[str]:
     """The ``commands.csv`` row of a tick."""
     distances = [math.hypot(*o.nearest) for o in tick.obstacles]
     nearest = min(distances) if distances else math.inf
+    # the model's velocity before the safety layer (the same as vx, vy without one)
+    model = tick.model_velocity if tick.model_velocity is not None else tick.velocity
     values = [
         str(tick.index),
         f"{tick.timestamp:.6f}",
@@ -150,6 +155,9 @@ def command_row(tick: Tick) -> list[str]:
         str(len(tick.obstacles)),
         _fmt(nearest),
         tick.state,
+        _fmt(float(model[0])),
+        _fmt(float(model[1])),
+        "1" if tick.emergency else "0",
     ]
     values += [_fmt(float(v)) for v in tick.layer_forces.reshape(-1)]
     return values
@@ -563,10 +571,24 @@ def summarise_files(directory: str | Path, n_layers: int) -> dict[str, Any]:
             "max_speed_mps": float(speed.max()),
             "mean_speed_mps": float(speed.mean()),
             "saturated_frames": int(commands["saturated"].sum()),
+            "emergency_frames": int(commands["emergency"].sum()),
             "latency_ms": {
                 name: latency.percentiles(lat[f"{name}_ms"]) for name in latency.DURATIONS
             },
         }
+    )
+    # comfort, emergencies and intent, as every run's summary has them
+    from avoidance.safety import safety_summary
+
+    t = commands["t"]
+    keep = np.concatenate([[True], np.diff(t) > 0])  # repeated stamps left out
+    out.update(
+        safety_summary(
+            t[keep],
+            np.column_stack([commands["nominal_vx"], commands["nominal_vy"]])[keep],
+            np.column_stack([commands["vx"], commands["vy"]])[keep],
+            commands["emergency"][keep] > 0,
+        )
     )
     return out
 

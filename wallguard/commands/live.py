@@ -400,6 +400,10 @@ class LiveSummary:
         self._last_accel: tuple[float, float] | None = None
         self._rest_since: float | None = None
         self._geometry: Any = None
+        from wallguard.runtime.guarding import RunningSafetyFigures
+
+        # the safety figures of every run's summary (comfort, emergencies, intervention)
+        self.safety = RunningSafetyFigures()
         if scene is not None:
             from wallguard.runtime.perceivers import SceneGeometry
 
@@ -414,6 +418,7 @@ class LiveSummary:
         speed = math.hypot(vx, vy)
         pose = tick.true_pose if tick.true_pose is not None else tick.pose
         self.frames += 1
+        self.safety(tick)
         self.last_speed = float(tick.speed)
         self.last_wheels = (float(tick.wheels[0]), float(tick.wheels[1]))
         self.max_speed = max(self.max_speed, speed)
@@ -484,6 +489,7 @@ class LiveSummary:
             }
             if set(self.reasons) - {"off"}
             else None,
+            **self.safety.figures(),
         }
         if self.scene is None or self.frames == 0:
             return out
@@ -663,6 +669,7 @@ def run(args: argparse.Namespace) -> int:
         else (report.reason if report is not None else "error")
     )
     summary = build_summary(args, inputs, report, end, running)
+    summary["profile"] = session.profile.name
     if signal_stop is not None:
         summary["signal"] = signal_stop.name
     summary.update(safety_figures(session, injection))

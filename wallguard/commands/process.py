@@ -444,6 +444,7 @@ def finish_run(
     args: argparse.Namespace, prepared: Prepared, wired: Wired, wall_time: float
 ) -> dict[str, Any]:
     """Close the recording and the files; the run's summary (without ``complete``)."""
+    from wallguard.commands.sim import resolve_run_profile
     from wallguard.outputs import summarise_files
 
     if wired.logger is not None:
@@ -459,6 +460,7 @@ def finish_run(
         "reader": getattr(reader, "kind", type(reader).__name__),
         "sensor": ", ".join(getattr(reader, "sensors", {})) or sensor.name or sensor.kind,
         "params": prepared.params.name,
+        "profile": resolve_run_profile(args).name,
         "perception": args.perception,
         "nominal": wired.nominal,
         "robot_poses": "recorded" if wired.has_poses else "fixed at the origin",
