@@ -104,7 +104,7 @@ def tum_sensor(folder: str | Path) -> SensorDescription:
 
 
 def read_depth_png(path: Path) -> npt.NDArray[np.uint16]:
-    """Decode a 16-bit single-channel PNG, checking that it is complete.
+    """Decode a 16-bit single-channel PNG (or a 16-bit PGM), checking that it is complete.
 
     Raises:
         RecordingError: not a PNG, truncated (no IEND chunk), undecodable, or not
@@ -112,6 +112,16 @@ def read_depth_png(path: Path) -> npt.NDArray[np.uint16]:
     """
     import cv2
 
+    if path.suffix.lower() == ".pgm":
+        # 16-bit PGM, which many tools dump depth in: the strict reader of datasets.images
+        # (imported here: images imports this module)
+        from datasets.images import read_depth_image
+
+        pgm = read_depth_image(path)
+        if pgm.dtype != np.uint16 or pgm.ndim != 2:
+            message = f"{path}: expected a 16-bit single-channel PGM depth image, got {pgm.dtype} {pgm.shape}"
+            raise RecordingError(message)
+        return pgm
     data = path.read_bytes()
     if not data.startswith(_PNG_SIGNATURE):
         message = f"{path}: not a PNG file (first bytes {data[:8]!r})"

@@ -469,3 +469,29 @@ def test_a_reader_stopped_early_ends_its_decoding_threads(tmp_path):
     assert any(t.name.startswith("tum-decode") for t in threading.enumerate())
     seq.close()
     assert not any(t.name.startswith("tum-decode") for t in threading.enumerate())
+
+
+def test_a_tum_sequence_of_16_bit_pgm_depth_images_reads_like_its_pngs(tmp_path, real_data):
+    # issue 9: 16-bit PGM depth (as many tools dump it) was refused in sequence folders
+    names = ["tum_slambook_1_depth.png", "tum_slambook_2_depth.png"]
+    folder = tum_download(tmp_path / "rgbd_dataset_freiburg2_desk", real_data, names)
+    index = folder / "depth.txt"
+    lines = []
+    for line in index.read_text().splitlines():
+        if line.startswith("#"):
+            lines.append(line)
+            continue
+        stamp, name = line.split()
+        depth = cv2.imread(str(folder / name), cv2.IMREAD_UNCHANGED)
+        pgm = name.replace(".png", ".pgm")
+        assert cv2.imwrite(str(folder / pgm), depth)
+        (folder / name).unlink()
+        lines.append(f"{stamp} {pgm}")
+    index.write_text("\n".join(lines) + "\n")
+    with TumSequence(folder) as frames:
+        got = list(frames)
+    assert len(got) == 2
+    for frame, name in zip(got, names):
+        np.testing.assert_array_equal(
+            frame.depth, cv2.imread(str(real_data / name), cv2.IMREAD_UNCHANGED)
+        )
