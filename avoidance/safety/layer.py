@@ -72,6 +72,12 @@ def _vector(name: str, value: npt.ArrayLike) -> FloatArray:
     return arr.reshape(2).copy()
 
 
+def _read_vector(name: str, value: npt.ArrayLike) -> FloatArray:
+    """:func:`_vector` without the copy, for a reader that does not keep it."""
+    arr = np.asarray(value, dtype=np.float64)
+    return arr if arr.shape == (2,) else _vector(name, value)
+
+
 def _points(name: str, value: npt.ArrayLike) -> FloatArray:
     arr = np.asarray(value, dtype=np.float64)
     if arr.size == 0:
@@ -159,14 +165,18 @@ class SafetyLayer:
         dt = request.dt
         if not (isinstance(dt, float) and 0.0 < dt <= 10.0):
             dt = check_number("SafetyRequest.dt (s)", dt, low=0.0, low_open=True, high=10.0)
-        model = _vector("model_velocity", request.model_velocity)
-        operator = _vector("operator_velocity", request.operator_velocity)
+        # the kernel only reads its inputs: no copies (the reference copies, as it keeps them)
+        model = _read_vector("model_velocity", request.model_velocity)
+        operator = _read_vector("operator_velocity", request.operator_velocity)
         obstacles = _points("obstacles_world", request.obstacles_world)
         hazards = _points("hazards_world", request.hazards_world)
         points = obstacles if len(hazards) == 0 else np.concatenate([obstacles, hazards], axis=0)
-        pose = tuple(float(p) for p in request.pose)
-        if len(pose) != 3:
-            pose = (math.nan, math.nan, math.nan)  # a fault: the kernel stops the robot
+        p = request.pose
+        pose = (
+            (float(p[0]), float(p[1]), float(p[2]))
+            if len(p) == 3
+            else (math.nan, math.nan, math.nan)  # a fault: the kernel stops the robot
+        )
         sectors = (
             self._forward if request.seen_sectors is None else check_sectors(request.seen_sectors)
         )
