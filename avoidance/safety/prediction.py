@@ -47,14 +47,20 @@ def stop_horizon(profile: RobotProfile, speed: float, latency: float) -> float:
 
 
 def with_predicted_positions(
-    points_world: npt.ArrayLike, velocities_world: npt.ArrayLike, horizon: float
+    points_world: npt.ArrayLike,
+    velocities_world: npt.ArrayLike,
+    horizon: float,
+    samples: int = 4,
 ) -> FloatArray:
-    """(P + M, 2) metres: the points, then where the M moving ones will be after ``horizon``.
+    """(P + M samples, 2) metres: the points, then where the M moving ones will be at
+    ``samples`` times evenly spaced up to ``horizon`` (a walker crossing the robot's way is
+    on the far side at the end of the horizon, in the way half-way through it).
 
     Args:
         points_world: (P, 2) metres, obstacles' nearest points, world frame.
         velocities_world: (P, 2) m/s, their velocities (or an empty array: none known).
         horizon: seconds, see :func:`stop_horizon`.
+        samples: how many future positions per moving obstacle (the last at ``horizon``).
     """
     points = np.asarray(points_world, dtype=np.float64).reshape(-1, 2)
     velocities = np.asarray(velocities_world, dtype=np.float64).reshape(-1, 2)
@@ -64,8 +70,9 @@ def with_predicted_positions(
     moving = np.isfinite(speed) & (speed >= MOVING_SPEED)
     if not moving.any():
         return points
-    ahead = points[moving] + velocities[moving] * float(horizon)
-    return np.concatenate([points, ahead], axis=0)
+    steps = np.linspace(0.0, float(horizon), samples + 1)[1:]
+    ahead = points[moving][:, None, :] + velocities[moving][:, None, :] * steps[None, :, None]
+    return np.concatenate([points, ahead.reshape(-1, 2)], axis=0)
 
 
 def walks_into_footprint(

@@ -27,10 +27,10 @@ def test_static_points_are_left_as_they_are() -> None:
 def test_a_moving_point_is_also_where_it_will_be_after_the_stop() -> None:
     points = np.array([[3.0, 0.0], [0.0, 2.0]])
     velocities = np.array([[-1.2, 0.0], [0.0, 0.0]])
-    out = with_predicted_positions(points, velocities, 1.5)
-    assert out.shape == (3, 2)
+    out = with_predicted_positions(points, velocities, 1.5, samples=3)
+    assert out.shape == (5, 2)
     assert np.allclose(out[:2], points)
-    assert np.allclose(out[2], [3.0 - 1.8, 0.0])
+    assert np.allclose(out[2:], [[3.0 - 0.6, 0.0], [3.0 - 1.2, 0.0], [3.0 - 1.8, 0.0]])
 
 
 def test_a_walker_whose_path_crosses_the_footprint_holds_the_robot() -> None:
