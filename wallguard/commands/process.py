@@ -126,6 +126,20 @@ def register(sub: Any) -> None:
         default=CHECKPOINT_FRAMES,
         help=f"frames between checkpoints (default {CHECKPOINT_FRAMES}; also every {CHECKPOINT_SECONDS:g} s)",
     )
+    parser.add_argument(
+        "--each",
+        action="store_true",
+        help="every SOURCE is a recording of its own, processed into --out/NAME/ (NAME: the "
+        "source's file or folder name) on one Dask engine: --workers local processes, or "
+        "--scheduler's cluster",
+    )
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument(
+        "--workers", type=int, help="with --each: local worker processes (default: CPU count)"
+    )
+    group.add_argument(
+        "--scheduler", help="with --each: address of a running Dask scheduler, tcp://HOST:PORT"
+    )
     parser.set_defaults(handler=run)
 
 
@@ -210,7 +224,78 @@ class Wired:
     recording: Any = None
 
 
+def each_recording(args: argparse.Namespace) -> list[argparse.Namespace]:
+    """With ``--each``: one set of options per SOURCE, its output in --out/NAME/."""
+    from interfaces.errors import ValidationError
+
+    names = [Path(source).name or Path(source).resolve().name for source in args.source]
+    doubles = sorted({n for n in names if names.count(n) > 1})
+    if doubles:
+        message = f"--each: two recordings would write the same folder {doubles}; rename one"
+        raise ValidationError(message)
+    if args.rerun is not None:
+        message = "--each: --rerun records one run; record the recordings one at a time"
+        raise ValidationError(message)
+    return [
+        argparse.Namespace(
+            **{**vars(args), "source": [source], "out": args.out / name, "each": False}
+        )
+        for source, name in zip(args.source, names, strict=True)
+    ]
+
+
+def _process_one(options: argparse.Namespace) -> dict[str, Any]:
+    """A worker's task: one recording's run (plain options in, the summary out)."""
+    summary, _ = process(options)
+    return summary
+
+
+def process_each(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
+    """Process every SOURCE as its own recording on one engine: in this process for one
+    worker, else a Dask LocalCluster of ``--workers`` processes (or ``--scheduler``'s).
+    Each run publishes its own folder atomically, so a lost worker's run is run again
+    (``--resume`` continues from its checkpoint)."""
+    import os
+
+    runs = each_recording(args)
+    for options in runs:
+        check_options(options)
+    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    if args.scheduler is None and (workers <= 1 or len(runs) == 1):
+        return {str(o.source[0]): _process_one(o) for o in runs}
+    from distributed import Client, LocalCluster
+
+    cluster = None
+    if args.scheduler is not None:
+        client = Client(args.scheduler)
+    else:
+        cluster = LocalCluster(
+            n_workers=min(workers, len(runs)),
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+        )
+        client = Client(cluster)
+    try:
+        futures = [
+            client.submit(_process_one, o, key=f"wallguard-process-{o.out.name}", pure=False)
+            for o in runs
+        ]
+        return {str(o.source[0]): f.result() for o, f in zip(runs, futures, strict=True)}
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
 def run(args: argparse.Namespace) -> int:
+    if getattr(args, "each", False):
+        summaries = process_each(args)
+        for source, summary in summaries.items():
+            frames = summary.get("frames")
+            print(f"{source}: {frames} frames -> {args.out / Path(source).name}")
+        return 0
     summary, paths = process(args)
     print(
         json.dumps({k: v for k, v in summary.items() if k != "latency_ms"}, indent=2, default=str)
