@@ -106,10 +106,11 @@ def test_the_paper_profile_is_the_model_alone_and_the_wheelchair_maps_points_on_
     assert isinstance(chair.model_points, FootprintPoints) and chair.speed_limit == 1.5
     # the drive can brake as hard as the stopping rule assumes
     assert chair.tracker is not None and chair.tracker.max_wheel_accel == 2.0
-    # a point 0.4 m ahead of the chair's front is 0.4 + 0.17 m from the model's X_e
+    # a point 0.4 m ahead of the chair's front is 0.4 m + the reference radius (its
+    # half-width, 0.33 m) from the model's X_e
     front = 0.55 + 0.25
     virtual = chair.model_points((0.0, 0.0, 0.0), np.array([[front + 0.4, 0.0]]))
-    assert np.hypot(*virtual[0]) == pytest.approx(0.4 + 0.17)
+    assert np.hypot(*virtual[0]) == pytest.approx(0.4 + 0.33)
 
 
 def test_the_scene_names_its_profile_and_the_option_overrides_it(tmp_path):

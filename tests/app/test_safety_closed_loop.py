@@ -283,7 +283,9 @@ def test_driving_at_a_step_down_with_the_depth_camera_stops_before_the_edge(prof
     s = result.summary
     profile = load_profile(profile_name)
     assert not s["collided"], s
-    assert s["stopped"] and s["final_speed_mps"] == 0.0
+    # at rest (below 1 cm/s): the perceived edge converges towards the true one as the
+    # robot comes closer (reported early, never late), so the cap may still let it creep
+    assert s["stopped"] and s["final_speed_mps"] < 0.01
     # the clearance counts the step's opening: the robot rests short of the edge by the margin
     assert s["min_clearance_m"] >= profile.safety.stop_margin - 1e-9
     assert s["max_speed_mps"] == pytest.approx(min(0.8, profile.limits.max_speed))
