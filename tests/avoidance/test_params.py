@@ -146,3 +146,17 @@ def test_the_ranges_hold_the_papers_presets_and_name_their_units():
                 r = RANGES[f"Layer.{key}"]
                 assert all(r.low <= v <= r.high for v in getattr(layer, key))
     assert RANGES["Layer.stiffness"].unit == "N/m" and RANGES["RobotImpedance.damping"].low > 0
+
+
+def test_the_tuned_wheelchair_preset_loads_and_says_where_it_came_from():
+    from pathlib import Path
+
+    import avoidance
+
+    tuned = preset("wheelchair-tuned")
+    assert tuned.name == "wheelchair-tuned"
+    text = (Path(avoidance.__file__).parent / "presets" / "wheelchair-tuned.toml").read_text()
+    header = [line for line in text.splitlines() if line.startswith("#")]
+    assert any("wallguard tune default" in line for line in header)
+    assert any(line.startswith("# seed: 0") for line in header)
+    assert any(line.startswith("# trials: ") for line in header)
