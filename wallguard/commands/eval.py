@@ -36,7 +36,11 @@ def register(sub: Any) -> None:
         help=f"comma-separated: none, zones, paper-exp1, paper-exp2, wallguard, FILE.toml or "
         f"LABEL=FILE.toml (default {DEFAULT_CONTROLLERS})",
     )
-    parser.add_argument("--params", type=Path, help="a parameter file added as controller 'tuned'")
+    parser.add_argument(
+        "--params",
+        help="a parameter file (or preset, e.g. wheelchair-tuned) added as controller 'tuned': "
+        "its walls, then the safety layer with the suite's profile (as wallguard tune ran it)",
+    )
     parser.add_argument(
         "--operators",
         default=DEFAULT_OPERATORS,
@@ -87,9 +91,14 @@ def run(args: argparse.Namespace) -> int:
             message = f"--operators: unknown operator {name!r}; expected some of {list(OPERATORS)}"
             raise ValidationError(message)
     names = _names(args.controllers)
-    if args.params is not None:
-        names.append(f"tuned={args.params}")
     controllers = [controller_spec(n, suite.wallguard_params) for n in names]
+    if args.params is not None:
+        # a tuned set is tuned with the safety layer on (wallguard tune): run it so
+        from avoidance import resolve_params
+        from wallguard.evaluation.simulate import ControllerSpec
+
+        tuned = resolve_params(str(args.params))
+        controllers.append(ControllerSpec("tuned", "impedance", tuned.to_dict(), guard=True))
     labels = [c.name for c in controllers]
     if len(set(labels)) != len(labels):
         message = f"--controllers: two controllers have the same label: {labels}"
