@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, Phase, assume, given, settings
 from hypothesis import strategies as st
+from impedance_strategies import any_valid_params
 
-from avoidance import ImpedanceParams, Layer, RobotImpedance, preset, resolve_params
-from avoidance.params import MAX_STIFFNESS_RATE, RANGES
+from avoidance import preset, resolve_params
 from avoidance.safety import load_profile, stopping_distance
 from datasets.scene import load_scene
 from interfaces.scene import CircleObstacle, RobotSpec, Scene
@@ -80,34 +80,6 @@ def test_the_model_alone_still_touches_the_pillar_head_on_as_the_issue_measured(
     scene = head_on_scene(0.8, 2.5, "create2", 6.0)
     s = simulate(scene, preset("paper-exp1"), profile="paper").summary
     assert s["collided"] and s["min_clearance_m"] < 0.0
-
-
-def log_uniform(low: float, high: float):
-    return st.floats(math.log(low), math.log(high)).map(lambda x: min(max(math.exp(x), low), high))
-
-
-@st.composite
-def any_valid_params(draw) -> ImpedanceParams:
-    """Any parameter set within the physical ranges (avoidance.params.RANGES)."""
-    n = draw(st.integers(1, 3))
-    radii = sorted(draw(st.lists(st.floats(0.2, 2.0), min_size=n, max_size=n)), reverse=True)
-    radii = [r for k, r in enumerate(radii) if k == 0 or radii[k - 1] - r > 0.01]
-    b_e = draw(log_uniform(RANGES["RobotImpedance.damping"].low, 100.0))
-    layers = []
-    for r in radii:
-        k = draw(st.one_of(st.just(0.0), log_uniform(0.01, 1e4)))
-        b_min = max(0.0, k / MAX_STIFFNESS_RATE - b_e) * 1.001
-        b = draw(st.floats(b_min, max(b_min, 1e3)))
-        m = draw(st.one_of(st.just(0.0), log_uniform(0.01, 200.0)))
-        layers.append(Layer(radius=r, mass=m, damping=b, stiffness=k))
-    m_e = draw(st.one_of(st.just(0.0), st.floats(0.0, min(200.0, 10.0 * b_e))))
-    k_e = draw(st.one_of(st.just(0.0), st.floats(0.0, 1000.0)))
-    return ImpedanceParams(
-        layers=tuple(layers),
-        robot=RobotImpedance(mass=m_e, damping=b_e, stiffness=k_e),
-        layering=draw(st.sampled_from(["exclusive", "cumulative"])),
-        damping_mode=draw(st.sampled_from(["both", "approach"])),
-    )
 
 
 circles = st.lists(
