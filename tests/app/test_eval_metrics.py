@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 
 from wallguard.evaluation.families import RobotDefaults, generate
-from wallguard.evaluation.metrics import aggregate, barn_score, mean_interval, wilson_interval
+from wallguard.evaluation.metrics import (
+    MEAN_FIELDS,
+    aggregate,
+    barn_score,
+    mean_interval,
+    wilson_interval,
+)
 from wallguard.evaluation.simulate import controller_spec, run_one
 
 ROBOT = RobotDefaults(radius=0.17, speed=0.5, max_speed=0.5)
@@ -70,20 +76,7 @@ def test_aggregates_group_rows_and_count_rates():
             "collision_at_rest": False,
             "timeout": False,
             **dict.fromkeys(
-                (
-                    "min_clearance_m",
-                    "time_to_goal_s",
-                    "path_length_m",
-                    "barn_score",
-                    "time_close_s",
-                    "peak_accel_mps2",
-                    "peak_jerk_mps3",
-                    "rms_jerk_mps3",
-                    "jerk_integral",
-                    "intervention",
-                    "unintended_motion_m",
-                    "emergency_events",
-                ),
+                MEAN_FIELDS,
                 1.0,
             ),
         }
