@@ -155,7 +155,7 @@ def test_drive_waits_for_a_port_that_comes_back_and_finishes_the_square(
 
     thread = threading.Thread(target=pull_the_cable, daemon=True)
     thread.start()
-    argv = ["drive", "--port", emulator.port, "--side", "0.3", "--stale-timeout", "0.3"]
+    argv = ["drive", "--port", emulator.port, "--side", "0.3", "--stale-timeout", "0.15"]
     rc = main(argv)
     thread.join(timeout=5.0)
     out = capsys.readouterr().out
