@@ -70,6 +70,11 @@ from robot.errors import (
 )
 from robot.limits import saturate_wheels
 
+# After the driver's own Start (a reconnect, a stale stream), frames that still show the
+# requested mode may predate the robot acting on Start; for this long after it the driver
+# waits for the Passive frame and restores the mode then.
+MODE_RESTORE_WINDOW = 2.0  # s
+
 
 @dataclass(frozen=True, slots=True)
 class DriverConfig:
@@ -215,6 +220,8 @@ class Create2Driver:
         self._last_open_try = 0.0
         self._reconnecting = False
         self._desired_mode = OIMode.PASSIVE
+        self._restore_since: float | None = None  # our Start was sent then; mode to restore
+        self._restore_sent_at: float | None = None
         self._command = (0, 0)  # last sent (left, right) mm/s
         self._command_at = 0.0
         self._safety: str | None = None
@@ -402,6 +409,8 @@ class Create2Driver:
             raise ParameterError(message)
         with self._state_lock:
             self._desired_mode = mode
+            self._restore_since = None  # the caller's own mode change supersedes a restore
+            self._restore_sent_at = None
             after = self._frame_count
         if mode != OIMode.SAFE and mode != OIMode.FULL:
             self._send_zero()
@@ -583,6 +592,10 @@ class Create2Driver:
     def _send_handshake(self, now: float) -> None:
         """Stop a robot that kept its last command, Start (Passive), then Stream."""
         self._raw_write(encode_drive_direct(right_mm_s=0, left_mm_s=0) + encode_start())
+        with self._state_lock:
+            if self._desired_mode != OIMode.PASSIVE:
+                self._restore_since = now  # Start puts the robot in Passive: restore after
+                self._restore_sent_at = None
         time.sleep(self.config.mode_guard)
         self._raw_write(encode_stream(self.config.stream_packets))
         self._handshake_at = now
@@ -658,12 +671,8 @@ class Create2Driver:
                 if self._reconnecting:
                     self.stats.reconnects += 1
                     self._reconnecting = False
-                if self._desired_mode != state.oi_mode and self._desired_mode != OIMode.PASSIVE:
-                    restore = self._desired_mode
-            if self._stale:
-                self._stale = False
-                if self._desired_mode != state.oi_mode and self._desired_mode != OIMode.PASSIVE:
-                    restore = self._desired_mode
+            restore = self._mode_to_restore(state.oi_mode, now, first or self._stale)
+            self._stale = False
             hazards = self._active_hazards(state)
             new = [h for h in hazards if h not in self._hazards]
             self._hazards = hazards
@@ -683,6 +692,39 @@ class Create2Driver:
             with contextlib.suppress(NotConnectedError):
                 self._write(encode_mode(restore))
             self._send_zero()
+
+    def _mode_to_restore(self, reported: OIMode, now: float, recovered: bool) -> OIMode | None:
+        """The mode to send again after a frame reporting ``reported`` (under the state
+        lock), or None.
+
+        The requested mode is restored when the stream has just come back (``recovered``)
+        with the robot in another mode, and, after the driver's own Start, on the first
+        frame that shows the robot out of that mode (frames from before the robot acted
+        on Start still show it; a restore is re-sent at most every ``restart_after``).
+        The wait ends once the mode is back, or ``MODE_RESTORE_WINDOW`` after the Start.
+        """
+        wanted = self._desired_mode
+        pending = self._restore_since
+        if wanted == OIMode.PASSIVE:
+            self._restore_since = None
+            return None
+        if reported == wanted:
+            if pending is not None and (
+                self._restore_sent_at is not None or now - pending > MODE_RESTORE_WINDOW
+            ):
+                self._restore_since = None
+                self._restore_sent_at = None
+            return None
+        if recovered:
+            self._restore_sent_at = now
+            return wanted
+        if pending is None:
+            return None  # the robot left the mode by itself (a cliff in Safe): not ours to undo
+        sent = self._restore_sent_at
+        if sent is not None and now - sent < self.config.restart_after:
+            return None
+        self._restore_sent_at = now
+        return wanted
 
     def _active_hazards(self, state: SensorState) -> tuple[str, ...]:
         cfg = self.config

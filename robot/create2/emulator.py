@@ -130,6 +130,9 @@ class EmulatorConfig:
         banner: lines printed on Reset.
         mode_report_offset: added to the mode in packet 35 (1 mimics the Roomba 6xx
             units that report mode + 1, create_robot#64).
+        command_latency: seconds each received byte waits before the robot acts on it,
+            while the stream goes on (a slow USB adapter or a busy host; fault injection,
+            0 for none).
     """
 
     stream_period: float = STREAM_PERIOD
@@ -148,6 +151,7 @@ class EmulatorConfig:
     seed: int = 0
     banner: tuple[str, ...] = DEFAULT_BANNER
     mode_report_offset: int = 0
+    command_latency: float = 0.0
 
     def __post_init__(self) -> None:
         if self.mode_report_offset not in (0, 1):
@@ -186,6 +190,12 @@ class EmulatorConfig:
         if self.contact_tolerance < 0:
             message = (
                 f"EmulatorConfig.contact_tolerance must be >= 0, got {self.contact_tolerance!r}"
+            )
+            raise ParameterError(message)
+        if not (math.isfinite(self.command_latency) and 0.0 <= self.command_latency <= 10.0):
+            message = (
+                f"EmulatorConfig.command_latency must be in [0, 10] seconds, "
+                f"got {self.command_latency!r}"
             )
             raise ParameterError(message)
 
@@ -280,6 +290,7 @@ class Create2Emulator:
         self._stall_until = 0.0
         self._port_back_at: float | None = None
         self._lose_request: float | None = None
+        self._arriving: deque[tuple[float, bytes]] = deque()  # (due time, bytes) under latency
         self._drop_rate = self.config.drop_rate
         self._corrupt_rate = self.config.corrupt_rate
         # bookkeeping, for tests and the CLI
@@ -368,6 +379,7 @@ class Create2Emulator:
         self._master = None
         self._keeper = None
         self._device = None
+        self._arriving.clear()  # bytes still in the adapter go with the cable
 
     # ------------------------------------------------------------------ ground truth and controls
 
@@ -524,7 +536,8 @@ class Create2Emulator:
                     with self._lock:
                         self._port_back_at = None
                     self._open_port()
-            timeout = max(0.0, min(self._next_tick - now, 0.05))
+            wake = min(self._next_tick, self._arriving[0][0]) if self._arriving else self._next_tick
+            timeout = max(0.0, min(wake - now, 0.05))
             master = self._master
             data = b""
             if master is not None:
@@ -537,6 +550,7 @@ class Create2Emulator:
             else:
                 time.sleep(timeout)
             now = time.monotonic()
+            data = self._delayed(data, now)
             with self._lock:
                 if data:
                     # the motion up to now happened under the old command
@@ -551,6 +565,19 @@ class Create2Emulator:
                     self._next_tick += self.config.stream_period
                     if self._next_tick < now:  # fell behind: skip, do not burst
                         self._next_tick = now + self.config.stream_period
+
+    def _delayed(self, data: bytes, now: float) -> bytes:
+        """The received bytes the robot acts on now: all of them without a command
+        latency, else those that arrived at least ``command_latency`` ago."""
+        latency = self.config.command_latency
+        if latency <= 0.0:
+            return data
+        if data:
+            self._arriving.append((now + latency, data))
+        due = bytearray()
+        while self._arriving and self._arriving[0][0] <= now:
+            due += self._arriving.popleft()[1]
+        return bytes(due)
 
     # ------------------------------------------------------------------ commands
 

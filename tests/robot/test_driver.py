@@ -204,6 +204,41 @@ def test_port_loss_stops_then_reconnects(emulator, connect, wait_until):
     assert wait_until(lambda: emulator.commanded == (0.1, 0.1))
 
 
+def test_a_reconnect_restores_the_mode_when_the_first_frames_predate_start(
+    make_emulator, connect, wait_until
+):
+    # a slow link: the robot acts on each command 0.1 s after it arrives and streams
+    # meanwhile, so the first frames after the reconnect still show Safe, then Start
+    # takes it to Passive; the driver must put it back in Safe even so
+    emulator = make_emulator(EmulatorConfig(command_latency=0.1))
+    robot = connect(emulator, DriverConfig(watchdog_timeout=math.inf, reconnect_interval=0.1))
+    robot.set_mode(OIMode.SAFE)
+    emulator.lose_port(0.2)
+    assert wait_until(lambda: not robot.connected, timeout=1.0)
+    assert wait_until(lambda: robot.connected, timeout=3.0)
+    assert wait_until(lambda: emulator.mode == OIMode.PASSIVE, timeout=1.0)  # Start took
+    assert wait_until(lambda: robot.mode == OIMode.SAFE and emulator.mode == OIMode.SAFE, 2.0)
+    robot.drive_direct(0.1, 0.1)
+    assert wait_until(lambda: emulator.commanded == (0.1, 0.1))
+
+
+def test_the_driver_does_not_undo_a_mode_change_the_robot_made_itself(
+    emulator, connect, wait_until
+):
+    # a Create 2 in Safe drops to Passive by itself (a cliff, a wheel drop, the charger):
+    # only the driver's own Start is followed by a mode restore
+    robot = connect(emulator, DriverConfig(watchdog_timeout=math.inf))
+    robot.set_mode(OIMode.SAFE)
+    count = robot.frame_count
+    assert wait_until(lambda: robot.frame_count > count + 10)
+    emulator.set_charger(True)
+    assert wait_until(lambda: robot.mode == OIMode.PASSIVE)
+    emulator.set_charger(False)
+    count = robot.frame_count
+    assert wait_until(lambda: robot.frame_count > count + 20)
+    assert emulator.mode == OIMode.PASSIVE and robot.mode == OIMode.PASSIVE
+
+
 def test_closing_leaves_the_robot_stopped_in_passive(emulator, wait_until):
     with Create2Driver(emulator.port, FAST) as robot:
         robot.set_mode(OIMode.SAFE)
