@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from robot.create2 import Create2Driver, DriverConfig, OIMode
+from robot.create2 import Create2Driver, DriverConfig, EmulatorConfig, OIMode
 from robot.create2.odometry import METRES_PER_COUNT
 from wallguard.cli import main
 
@@ -146,9 +146,14 @@ def test_drive_command_stops_on_a_bump_and_names_it(make_emulator, wall_world, c
     assert emulator.pose[0] == pytest.approx(0.45 - 0.17, abs=0.005)
 
 
+@pytest.mark.parametrize("latency", [0.0, 0.05], ids=["fast-link", "slow-link"])
 def test_drive_waits_for_a_port_that_comes_back_and_finishes_the_square(
-    emulator, capsys, wait_until
+    make_emulator, capsys, wait_until, latency
 ):
+    # slow link: the robot acts on each byte 50 ms late, so frames from before it acted
+    # on the reconnect's Start arrive first (the driver must still restore Safe)
+    emulator = make_emulator(EmulatorConfig(command_latency=latency))
+
     def pull_the_cable() -> None:
         assert wait_until(lambda: emulator.commanded[0] > 0.1, timeout=20.0)
         emulator.lose_port(0.3)  # a USB glitch of 0.3 s in the middle of a side
