@@ -217,7 +217,7 @@ def test_killing_the_loop_process_leaves_the_robot_stopped_and_in_passive(
         live.end()
     assert code == -signum if signum == signal.SIGKILL else code == 128 + signum
     assert stop is not None
-    # a safety bound with ample margin (measured: a few milliseconds; see docs/live.md)
+    # a safety bound with ample margin (the measured stop times are in docs/live.md)
     assert stop - killed_at < 1.0, f"the stop reached the robot {stop - killed_at:.3f} s after"
     print(f"{signal.Signals(signum).name}: stop {1000 * (stop - killed_at):.1f} ms after")
 
