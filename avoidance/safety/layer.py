@@ -104,7 +104,8 @@ class SafetyLayer:
         self._v = np.zeros(2)
         self._a = np.zeros(2)
         self._kernel: tuple[FloatArray, Any, tuple[str, ...]] | None = None
-        self._forward = forward_sector(profile.safety.field_of_view)
+        self._forward = np.ascontiguousarray(forward_sector(profile.safety.field_of_view))
+        self._checked_sectors: tuple[Any, FloatArray] | None = None
 
     @property
     def velocity(self) -> FloatArray:
@@ -177,9 +178,7 @@ class SafetyLayer:
             if len(p) == 3
             else (math.nan, math.nan, math.nan)  # a fault: the kernel stops the robot
         )
-        sectors = (
-            self._forward if request.seen_sectors is None else check_sectors(request.seen_sectors)
-        )
+        sectors = self._sectors(request.seen_sectors)
         previous = np.array((self._v[0], self._v[1], self._a[0], self._a[1]))
         out = np.empty(9)
         decide(
@@ -192,12 +191,12 @@ class SafetyLayer:
             pose[2],
             float(dt),
             float(request.latency),
-            np.ascontiguousarray(points),
-            np.ascontiguousarray(sectors),
+            points if points.flags.c_contiguous else np.ascontiguousarray(points),
+            sectors,
             _SEEN_STEPS,
             out,
         )
-        self._v, self._a = out[0:2].copy(), out[2:4].copy()
+        self._v, self._a = out[0:2], out[2:4]  # views of this period's own output
         return SafetyDecision(
             velocity=out[0:2].copy(),
             emergency=bool(out[4]),
@@ -206,6 +205,18 @@ class SafetyLayer:
             max_angular_speed=float(out[7]),
             clearance=float(out[8]),
         )
+
+    def _sectors(self, seen: npt.ArrayLike | None) -> FloatArray:
+        """(S, 2) contiguous checked sectors: the forward view for None, the last checked
+        array again when the caller passes the same one (the loop's fixed mount)."""
+        if seen is None:
+            return self._forward
+        cached = self._checked_sectors
+        if cached is not None and cached[0] is seen:
+            return cached[1]
+        checked = np.ascontiguousarray(check_sectors(seen))
+        self._checked_sectors = (seen, checked)
+        return checked
 
     def _step_reference(self, request: SafetyRequest) -> SafetyDecision:
         """:meth:`step` in numpy, 2-vector by 2-vector: the reference."""

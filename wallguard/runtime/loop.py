@@ -36,6 +36,7 @@ import numpy as np
 import numpy.typing as npt
 
 from avoidance import ImpedanceController, ImpedanceParams
+from avoidance.safety.contract import SafetyRequest
 from interfaces.errors import WallGuardError
 from interfaces.frames import Frame
 from interfaces.obstacle import Obstacle
@@ -270,12 +271,20 @@ class Tick:
         return float(np.hypot(*self.velocity))
 
 
+def _points_array(points: npt.ArrayLike) -> FloatArray:
+    """(P, 2) float64 points as they are when they already are, else converted."""
+    if isinstance(points, np.ndarray) and points.dtype == np.float64 and points.ndim == 2:
+        return points
+    return np.asarray(points, dtype=np.float64).reshape(-1, 2)
+
+
 def base_to_world(pose: Pose, points_base: npt.ArrayLike) -> FloatArray:
     """(P, 2) points, metres, robot base frame -> odometry frame at ``pose`` (x, y, theta)."""
-    p = np.asarray(points_base, dtype=np.float64).reshape(-1, 2)
+    p = _points_array(points_base)
     c, s = math.cos(pose[2]), math.sin(pose[2])
-    base2world = np.array([[c, -s], [s, c]])
-    return p @ base2world.T + np.array(pose[:2])
+    out = p @ np.array(((c, s), (-s, c)))  # p R^T, R the base-to-world rotation
+    out += (pose[0], pose[1])
+    return out
 
 
 def rotate_to_world(theta: float, vectors_base: npt.ArrayLike) -> FloatArray:
@@ -465,15 +474,17 @@ class Loop:
         reason = "off"
         turn_limit = math.inf
         if self.guard is not None:
-            from avoidance.safety.contract import SafetyRequest
-
             age = 0.0 if self.virtual_time else max(0.0, self.clock() - arrival)
             latency = age + self.settings.frame_period
             guarded_points = obstacles_world
             guard_operator = nominal.copy()
             guard_profile = getattr(self.guard, "profile", None)
             # (a scene whose obstacles all stand still has nothing to predict: skipped)
-            if guard_profile is not None and len(obstacles_world) and velocities_world.any():
+            if (
+                guard_profile is not None
+                and len(obstacles_world)
+                and np.count_nonzero(velocities_world)
+            ):
                 # moving obstacles also where they will be when the robot is at rest
                 from avoidance.safety.prediction import (
                     stop_horizon,
@@ -497,9 +508,7 @@ class Loop:
                     operator_velocity=guard_operator,
                     model_velocity=model_velocity.copy(),
                     obstacles_world=guarded_points,
-                    hazards_world=np.asarray(perceived.hazards_world, dtype=np.float64).reshape(
-                        -1, 2
-                    ),
+                    hazards_world=_points_array(perceived.hazards_world),
                     latency=latency,
                     seen_sectors=self.seen_sectors,
                 )

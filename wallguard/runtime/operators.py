@@ -93,13 +93,13 @@ class GoalOperator:
             raise ValidationError(message)
 
     def nominal(self, t: float, pose: Pose) -> FloatArray:
-        to_goal = np.array([self.goal[0] - pose[0], self.goal[1] - pose[1]], dtype=np.float64)
-        distance = float(np.hypot(*to_goal))
+        dx, dy = float(self.goal[0]) - float(pose[0]), float(self.goal[1]) - float(pose[1])
+        distance = math.hypot(dx, dy)
         if distance <= self.tolerance:
             self.reached = True
         if self.reached or distance < 1e-9:
             return np.zeros(2)
-        return to_goal / distance * self.speed
+        return np.array((dx / distance * self.speed, dy / distance * self.speed))
 
     @property
     def finished(self) -> bool:
