@@ -351,9 +351,18 @@ class Create2Driver:
 
     @property
     def mode(self) -> OIMode | None:
-        """The OI mode the robot last reported."""
+        """The OI mode the robot last reported; PASSIVE while the driver's own Start (a
+        reconnect, a stale stream) has put it there or is about to and the requested mode
+        is not back yet (frames from before the robot acted on Start still show the old
+        mode)."""
         with self._state_lock:
-            return self._latest.oi_mode if self._latest is not None else None
+            if self._latest is None:
+                return None
+            return OIMode.PASSIVE if self._restoring() else self._latest.oi_mode
+
+    def _restoring(self) -> bool:
+        """Whether a mode restore after the driver's own Start is under way (state lock held)."""
+        return self._restore_since is not None and self._desired_mode != OIMode.PASSIVE
 
     @property
     def safety_stop(self) -> str | None:
@@ -539,8 +548,15 @@ class Create2Driver:
                 )
                 raise SafetyStopError(message)
             state = self._latest
+            restoring = self._restoring()
         if state is None:
             return
+        if restoring:
+            message = (
+                f"the robot is being put back in {self._desired_mode.name} mode after the "
+                "driver restarted its OI (reconnect or stale stream); motion refused until then"
+            )
+            raise DriverError(message)
         if state.oi_mode not in (OIMode.SAFE, OIMode.FULL):
             message = (
                 f"the robot is in {state.oi_mode.name} mode: drive commands need SAFE or FULL "

@@ -207,15 +207,21 @@ def test_port_loss_stops_then_reconnects(emulator, connect, wait_until):
 def test_a_reconnect_restores_the_mode_when_the_first_frames_predate_start(
     make_emulator, connect, wait_until
 ):
-    # a slow link: the robot acts on each command 0.1 s after it arrives and streams
+    # a slow link: the robot acts on each command 0.3 s after it arrives and streams
     # meanwhile, so the first frames after the reconnect still show Safe, then Start
     # takes it to Passive; the driver must put it back in Safe even so
-    emulator = make_emulator(EmulatorConfig(command_latency=0.1))
-    robot = connect(emulator, DriverConfig(watchdog_timeout=math.inf, reconnect_interval=0.1))
+    emulator = make_emulator(EmulatorConfig(command_latency=0.3))
+    config = DriverConfig(watchdog_timeout=math.inf, reconnect_interval=0.1, mode_timeout=2.0)
+    robot = connect(emulator, config)
     robot.set_mode(OIMode.SAFE)
     emulator.lose_port(0.2)
     assert wait_until(lambda: not robot.connected, timeout=1.0)
     assert wait_until(lambda: robot.connected, timeout=3.0)
+    # the first frames still say Safe, but the driver knows its Start is on the way:
+    # it reports Passive and refuses motion until the robot is back in Safe
+    assert robot.sensors.oi_mode == OIMode.SAFE and robot.mode == OIMode.PASSIVE
+    with pytest.raises(DriverError, match="being put back in SAFE"):
+        robot.drive_direct(0.1, 0.1)
     assert wait_until(lambda: emulator.mode == OIMode.PASSIVE, timeout=1.0)  # Start took
     assert wait_until(lambda: robot.mode == OIMode.SAFE and emulator.mode == OIMode.SAFE, 2.0)
     robot.drive_direct(0.1, 0.1)
