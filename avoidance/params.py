@@ -26,12 +26,12 @@ Parameter file (TOML)::
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
 from avoidance.errors import ParameterError
+from interfaces.toml_files import read_toml
 from interfaces.validation import check_number
 
 PRESETS_DIR = Path(__file__).resolve().parent / "presets"
@@ -345,11 +345,7 @@ def load_params(path: str | Path) -> ImpedanceParams:
     if not p.is_file():
         message = f"parameter file not found: {str(p)!r}"
         raise FileNotFoundError(message)
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        message = f"{p}: not valid TOML: {exc}"
-        raise ParameterError(message) from exc
+    data = read_toml(p, ParameterError)
     params = params_from_dict(data, where=str(p))
     return params if params.name else replace(params, name=p.stem)
 

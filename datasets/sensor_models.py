@@ -28,7 +28,6 @@ always comes from an explicit ``np.random.Generator``.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -39,6 +38,7 @@ import numpy.typing as npt
 from datasets.errors import SensorPresetError
 from interfaces.errors import ValidationError
 from interfaces.sensor import SensorDescription, SensorFileError
+from interfaces.toml_files import read_toml
 from interfaces.validation import check_number
 
 #: Folder of the shipped sensor presets.
@@ -332,11 +332,7 @@ def load_preset(spec: str | Path) -> SensorPreset:
         else:
             message = f"unknown sensor preset {str(spec)!r}; presets: {preset_names()}, or give a TOML file"
             raise SensorPresetError(message)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        message = f"{path}: not valid TOML: {exc}"
-        raise SensorPresetError(message) from exc
+    data = read_toml(path, SensorPresetError)
     return preset_from_dict(data, where=str(path))
 
 

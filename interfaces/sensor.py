@@ -33,7 +33,6 @@ frame: ``x_body = z_opt``, ``y_body = -x_opt``, ``z_body = -y_opt``.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -43,6 +42,7 @@ import numpy.typing as npt
 import tomli_w
 
 from interfaces.errors import ValidationError
+from interfaces.toml_files import read_toml
 from interfaces.validation import check_integer, check_number
 
 SensorKind = Literal["depth", "cloud", "scan"]
@@ -301,11 +301,7 @@ class SensorDescription:
         if not p.is_file():
             message = f"sensor description file not found: {str(p)!r}"
             raise FileNotFoundError(message)
-        try:
-            data = tomllib.loads(p.read_text(encoding="utf-8"))
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            message = f"{p}: not valid TOML: {exc}"
-            raise SensorFileError(message) from exc
+        data = read_toml(p, SensorFileError)
         for key in ignore:
             data.pop(key, None)
         return _sensor_from_dict(data, str(p))

@@ -67,11 +67,11 @@ Parameter file (TOML; every field optional, defaults shown)::
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Literal
 
+from interfaces.toml_files import read_toml
 from interfaces.validation import check_integer, check_number
 from perception.dropoffs import DropoffParams
 from perception.errors import ParameterError
@@ -286,11 +286,7 @@ class PerceptionParams:
         if not p.is_file():
             message = f"perception parameter file not found: {str(p)!r}"
             raise FileNotFoundError(message)
-        try:
-            data = tomllib.loads(p.read_text(encoding="utf-8"))
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            message = f"{p}: not valid TOML: {exc}"
-            raise ParameterError(message) from exc
+        data = read_toml(p, ParameterError)
         return cls.from_dict(data, str(p))
 
     def to_dict(self) -> dict[str, Any]:

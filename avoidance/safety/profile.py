@@ -34,7 +34,6 @@ point mass: the layer off, no limits; ``inf`` is TOML's infinity).
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -44,6 +43,7 @@ import numpy.typing as npt
 
 from avoidance.footprint import Footprint, FootprintError
 from avoidance.safety.errors import ProfileError
+from interfaces.toml_files import read_toml
 from interfaces.validation import check_number
 
 PROFILES_DIR = Path(__file__).resolve().parent.parent / "profiles"
@@ -330,11 +330,7 @@ def load_profile(name_or_path: str | Path) -> RobotProfile:
         if not path.is_file():
             message = f"robot profile file not found: {text!r}"
             raise FileNotFoundError(message)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        message = f"{path}: not valid TOML: {exc}"
-        raise ProfileError(message) from exc
+    data = read_toml(path, ProfileError)
     profile = profile_from_dict(data, where=str(path))
     if not profile.name:
         profile = replace(profile, name=path.stem)

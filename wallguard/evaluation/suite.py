@@ -35,7 +35,6 @@ evaluation's output folder), so any run can be repeated alone with ``wallguard s
 
 from __future__ import annotations
 
-import tomllib
 import zlib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -45,6 +44,7 @@ import numpy as np
 
 import datasets
 from interfaces.errors import ValidationError
+from interfaces.toml_files import read_toml
 from interfaces.validation import check_integer, check_number
 from wallguard.evaluation.families import KINDS, RobotDefaults, dropoffs_supported, generate
 
@@ -278,11 +278,7 @@ def load_suite(path: str | Path) -> Suite:
         message = f"suite not found: {str(p)!r} (a suite TOML file or a folder of scene files)"
         raise FileNotFoundError(message)
     where = str(p)
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        message = f"{where}: not valid TOML: {exc}"
-        raise SuiteError(message) from exc
+    data = read_toml(p, SuiteError)
     unknown = set(data) - _TOP
     if unknown:
         message = f"{where}: unknown field(s) {sorted(unknown)}; expected some of {sorted(_TOP)}"
