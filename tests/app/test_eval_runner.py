@@ -46,6 +46,30 @@ def test_a_serial_run_has_one_row_per_scenario_controller_and_operator(tmp_path)
     assert stamps == {t.key: result_paths(out, t)[0].stat().st_mtime_ns for t in tasks}
 
 
+def test_resume_runs_again_a_task_whose_controller_changed_under_the_same_name(tmp_path):
+    # `tune --resume` with more trials can choose another set, still called "tuned"
+    from dataclasses import replace
+
+    from avoidance import preset
+
+    out = tmp_path / "o"
+    first = _tasks(tmp_path, out, controllers=("none", "paper-exp1"), operators=("straight",))
+    run_tasks(first, out, workers=1, progress=False)
+    stamps = {t.key: result_paths(out, t)[0].stat().st_mtime_ns for t in first}
+    other = preset("paper-exp2").to_dict()
+    second = [
+        replace(t, controller=replace(t.controller, params=other))
+        if t.controller.name == "paper-exp1"
+        else t
+        for t in first
+    ]
+    rows = run_tasks(second, out, workers=1, resume=True, progress=False)
+    for task in second:
+        changed = result_paths(out, task)[0].stat().st_mtime_ns != stamps[task.key]
+        assert changed == (task.controller.name == "paper-exp1"), task.key
+    assert {r["task_fingerprint"] for r in rows} == {t.fingerprint for t in second}
+
+
 @pytest.mark.slow
 def test_a_dask_cluster_that_loses_a_worker_gives_the_serial_table(tmp_path):
     from distributed import Client, LocalCluster

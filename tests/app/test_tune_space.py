@@ -30,8 +30,11 @@ def test_every_sampled_trial_is_a_valid_model_with_decreasing_walls() -> None:
         assert params_from_dict(candidate.params.to_dict()).radii == radii
 
 
-def _t(number: int, time: float, jerk: float, collisions: float = 0.0) -> TrialSummary:
-    return TrialSummary(number, time, jerk, collisions, 1.0 - collisions, False, {})
+def _t(
+    number: int, time: float, jerk: float, collisions: float = 0.0, success: float | None = None
+) -> TrialSummary:
+    rate = 1.0 - collisions if success is None else success
+    return TrialSummary(number, time, jerk, collisions, rate, False, {})
 
 
 def test_the_front_keeps_only_collision_free_non_dominated_trials() -> None:
@@ -45,6 +48,18 @@ def test_the_knee_is_the_front_point_nearest_the_ideal() -> None:
     chosen = knee(front)
     assert chosen is not None and chosen.number == 1
     assert knee([]) is None
+
+
+def test_the_knee_passes_over_a_smooth_set_that_reaches_few_goals() -> None:
+    # trial 1 is nearly the smoothest and nearly the fastest, but it stops in front of
+    # most doorways (30 % of the goals against trial 0's 80 %)
+    front = pareto_front([_t(0, 10, 3.0, success=0.8), _t(1, 11, 1.2, success=0.3),
+                          _t(2, 20, 1.0, success=0.25)])  # fmt: skip
+    assert [t.number for t in front] == [0, 1, 2]
+    without_floor = knee(front, min_success_share=0.0)
+    assert without_floor is not None and without_floor.number == 1
+    chosen = knee(front)
+    assert chosen is not None and chosen.number == 0
 
 
 def test_a_failed_run_costs_its_time_limit() -> None:

@@ -18,6 +18,7 @@ numba cache written) in this process before any task is sent out.
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import math
@@ -89,6 +90,42 @@ class Task:
         """The task's file stem: ``SCENARIO__CONTROLLER`` in safe characters."""
         return _safe(f"{self.scenario.id}__{self.controller.name}")
 
+    @property
+    def fingerprint(self) -> str:
+        """A digest of everything that decides the task's rows: the controller (its
+        parameters too), operators, profile, perception, robot model and the scene file's
+        bytes. Written into each row; a result on disk counts as this task's only when it
+        carries the same digest (``--resume`` after a change of settings runs it again).
+        The scene counts by its content, not by its comments or where it lies."""
+        scene_digest = _scene_digest(Path(self.scenario.scene_file))
+        spec = {
+            "controller": asdict(self.controller),
+            "operators": list(self.operators),
+            "profile": self.profile,
+            "perception": self.perception,
+            "model": self.model,
+            "scenario": self.scenario.id,
+            "seed": self.scenario.seed,
+            "scene_sha256": scene_digest,
+        }
+        text = json.dumps(spec, sort_keys=True, default=repr)
+        return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
+
+
+def _scene_digest(path: Path) -> str:
+    """A digest of a scene file's content (its comments, which name the file, left out)."""
+    if not path.is_file():
+        return ""
+    text = path.read_text(encoding="utf-8")
+    if path.suffix == ".toml":
+        import tomllib
+
+        try:
+            text = json.dumps(tomllib.loads(text), sort_keys=True, default=repr)
+        except tomllib.TOMLDecodeError:
+            pass  # the run will name the error; any digest will do
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
 
 def _safe(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]+", "_", text)
@@ -134,8 +171,11 @@ def run_task(task: Task, out_dir: str, skip_existing: bool = True) -> list[dict[
     from wallguard.evaluation.simulate import run_one, scene_path
 
     rows_path, traj_path = result_paths(out_dir, task)
-    if skip_existing and rows_path.is_file():
-        return read_rows(rows_path)
+    fingerprint = task.fingerprint
+    if skip_existing:
+        finished = finished_rows(rows_path, fingerprint)
+        if finished is not None:
+            return finished
     scene = load_scene(task.scenario.scene_file)
     path = scene_path(scene)
     rows = []
@@ -166,6 +206,7 @@ def run_task(task: Task, out_dir: str, skip_existing: bool = True) -> list[dict[
         }
         row.update({k: _jsonable(v) for k, v in out.metrics.items()})
         row["scene_file"] = s.scene_file
+        row["task_fingerprint"] = fingerprint
         rows.append(row)
         trajectories[operator] = out.trajectory
     rows_path.parent.mkdir(parents=True, exist_ok=True)
@@ -187,6 +228,21 @@ def read_rows(path: Path) -> list[dict[str, Any]]:
     return rows
 
 
+def finished_rows(path: Path, fingerprint: str) -> list[dict[str, Any]] | None:
+    """The rows in ``path`` when it holds a finished result of the task whose
+    :attr:`Task.fingerprint` is ``fingerprint``; None when there is none, or when it was
+    made with other settings (or by a version that wrote no fingerprint)."""
+    if not path.is_file():
+        return None
+    try:
+        rows = read_rows(path)
+    except (OSError, ValueError):
+        return None  # unreadable: run the task again
+    if rows and all(row.get("task_fingerprint") == fingerprint for row in rows):
+        return rows
+    return None
+
+
 def read_trajectories(out_dir: str | Path, task: Task) -> dict[str, np.ndarray]:
     """The task's trajectories: operator -> (T, 10) float64."""
     _, traj_path = result_paths(out_dir, task)
@@ -195,8 +251,12 @@ def read_trajectories(out_dir: str | Path, task: Task) -> dict[str, np.ndarray]:
 
 
 def done(out_dir: str | Path, tasks: Iterable[Task]) -> set[str]:
-    """Keys of the tasks whose results are on disk."""
-    return {t.key for t in tasks if result_paths(out_dir, t)[0].is_file()}
+    """Keys of the tasks whose results are on disk, made with the tasks' own settings."""
+    return {
+        t.key
+        for t in tasks
+        if finished_rows(result_paths(out_dir, t)[0], t.fingerprint) is not None
+    }
 
 
 def warm_up(task: Task) -> None:
@@ -339,6 +399,7 @@ __all__ = [
     "Task",
     "collect_rows",
     "done",
+    "finished_rows",
     "make_tasks",
     "read_rows",
     "read_trajectories",

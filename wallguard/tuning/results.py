@@ -7,8 +7,11 @@
 * ``chosen-params.toml``: the chosen set as a parameter file (``--params``), headed by its
   provenance (suite, trials, seed, sampler, date) as comments.
 
-The chosen set is the front's knee: the feasible Pareto trial closest to the ideal point
-after scaling both objectives to [0, 1] over the front (with a single point, that point).
+The chosen set is the front's knee: among the feasible Pareto trials that reach at least
+``MIN_SUCCESS_SHARE`` (90 %) of the goals the front's most successful trial reaches, the one
+closest to the ideal point after scaling both objectives to [0, 1] over them (with a single
+point, that point). The success floor keeps a set that is smooth because it stops in front
+of every doorway from being chosen for its smoothness.
 """
 
 from __future__ import annotations
@@ -81,10 +84,19 @@ def pareto_front(trials: Sequence[TrialSummary]) -> list[TrialSummary]:
     return sorted(front, key=lambda t: (t.time_cost_s, t.discomfort, t.number))
 
 
-def knee(front: Sequence[TrialSummary]) -> TrialSummary | None:
-    """The front's point nearest the ideal after scaling each objective to [0, 1]."""
+#: the chosen set reaches at least this share of the goals of the front's most successful set
+MIN_SUCCESS_SHARE = 0.9
+
+
+def knee(
+    front: Sequence[TrialSummary], min_success_share: float = MIN_SUCCESS_SHARE
+) -> TrialSummary | None:
+    """The front's point nearest the ideal after scaling each objective to [0, 1], among
+    the points whose success rate is at least ``min_success_share`` times the front's best."""
     if not front:
         return None
+    best = max(t.success_rate for t in front)
+    front = [t for t in front if t.success_rate >= min_success_share * best]
     t_lo, t_hi = min(t.time_cost_s for t in front), max(t.time_cost_s for t in front)
     d_lo, d_hi = min(t.discomfort for t in front), max(t.discomfort for t in front)
 
@@ -197,7 +209,8 @@ def write_pareto_plot(
 
 def provenance_header(provenance: Mapping[str, Any]) -> str:
     lines = [
-        "# Chosen by `wallguard tune` (the Pareto front's knee: collision-free, time vs jerk)."
+        "# Chosen by `wallguard tune` (the Pareto front's knee: collision-free, time vs jerk,"
+        f" among the sets reaching >= {MIN_SUCCESS_SHARE:.0%} of the best set's goals)."
     ]
     for key, value in provenance.items():
         lines.append(f"# {key}: {value}")
