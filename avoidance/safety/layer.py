@@ -103,6 +103,7 @@ class SafetyLayer:
         self.compiled = compiled
         self._v = np.zeros(2)
         self._a = np.zeros(2)
+        self._last_out: FloatArray | None = None  # the compiled step's output, if _v/_a are its views
         self._kernel: tuple[FloatArray, Any, tuple[str, ...]] | None = None
         self._forward = np.ascontiguousarray(forward_sector(profile.safety.field_of_view))
         self._checked_sectors: tuple[Any, FloatArray] | None = None
@@ -121,6 +122,7 @@ class SafetyLayer:
         """Forget the past: the robot moves at ``velocity`` (2,) m/s and does not accelerate."""
         self._v = np.asarray(velocity, dtype=np.float64).reshape(2).copy()
         self._a = np.zeros(2)
+        self._last_out = None
 
     def step(self, request: SafetyRequest) -> SafetyDecision:
         """One command period: the velocity the robot is commanded (see the module docstring)."""
@@ -179,7 +181,12 @@ class SafetyLayer:
             else (math.nan, math.nan, math.nan)  # a fault: the kernel stops the robot
         )
         sectors = self._sectors(request.seen_sectors)
-        previous = np.array((self._v[0], self._v[1], self._a[0], self._a[1]))
+        last = self._last_out
+        previous = (
+            last[0:4]
+            if last is not None
+            else np.array((self._v[0], self._v[1], self._a[0], self._a[1]))
+        )
         out = np.empty(9)
         decide(
             constants,
@@ -197,13 +204,15 @@ class SafetyLayer:
             out,
         )
         self._v, self._a = out[0:2], out[2:4]  # views of this period's own output
+        self._last_out = out
+        values = out.tolist()
         return SafetyDecision(
             velocity=out[0:2].copy(),
-            emergency=bool(out[4]),
-            limited=bool(out[5]),
-            reason=reasons[int(out[6])],
-            max_angular_speed=float(out[7]),
-            clearance=float(out[8]),
+            emergency=bool(values[4]),
+            limited=bool(values[5]),
+            reason=reasons[int(values[6])],
+            max_angular_speed=values[7],
+            clearance=values[8],
         )
 
     def _sectors(self, seen: npt.ArrayLike | None) -> FloatArray:
@@ -225,6 +234,7 @@ class SafetyLayer:
         operator = _vector("operator_velocity", request.operator_velocity)
         if not self.profile.safety.enabled:
             self._v, self._a = model.copy(), np.zeros(2)
+            self._last_out = None
             return SafetyDecision(velocity=model, reason="off")
         obstacles = _points("obstacles_world", request.obstacles_world)
         hazards = _points("hazards_world", request.hazards_world)
@@ -241,6 +251,7 @@ class SafetyLayer:
         if not finite:
             # a fault in what the layer is told: stop (the drive brakes as hard as it can)
             self._v, self._a = np.zeros(2), np.zeros(2)
+            self._last_out = None
             return SafetyDecision(
                 velocity=np.zeros(2),
                 emergency=True,
@@ -346,6 +357,7 @@ class SafetyLayer:
                 if emergency:
                     accel = np.zeros(2)  # the comfort tracker starts afresh from here
         self._v, self._a = out.copy(), accel
+        self._last_out = None
         return SafetyDecision(
             velocity=out,
             emergency=emergency,
