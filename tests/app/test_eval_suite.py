@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -20,10 +22,12 @@ from .eval_suites import write_tiny_suite
 CHAIR = RobotDefaults(radius=0.33, speed=0.8, max_speed=1.5, goal_tolerance=0.2)
 
 
-def test_train_and_test_seeds_never_overlap(tmp_path):
+def test_train_and_test_seeds_never_overlap():
+    # the (family, seed) pairs each split's scenarios are made from (Suite.scenarios draws
+    # its scenes from exactly these; materialising all 132 here would take half a minute)
     suite = load_suite(DEFAULT_SUITE)
-    train = {(s.family, s.seed) for s in suite.scenarios("train", tmp_path)}
-    test = {(s.family, s.seed) for s in suite.scenarios("test", tmp_path)}
+    train = {(f.name, seed) for f in suite.families for _, seed in f.seeds("train")}
+    test = {(f.name, seed) for f in suite.families for _, seed in f.seeds("test")}
     assert train and test
     assert not train & test
     assert all(seed >= TEST_SEED_BASE for _, seed in test)
@@ -45,7 +49,9 @@ def test_a_generated_scene_file_reloads_as_the_same_scene_every_time(tmp_path):
 
 def test_seeds_draw_different_layouts_within_the_ranges(tmp_path):
     suite = load_suite(DEFAULT_SUITE)
-    doors = [s for s in suite.scenarios("train", tmp_path) if s.family == "doorway"]
+    only_doors = replace(suite, families=tuple(f for f in suite.families if f.kind == "doorway"))
+    doors = only_doors.scenarios("train", tmp_path)
+    assert doors and all(s.family == "doorway" for s in doors)
     widths = set()
     for scenario in doors:
         scene = load_scene(scenario.scene_file)
