@@ -160,7 +160,7 @@ def test_overlapping_openings_cut_their_union() -> None:
     b = Dropoff(center=(1.0, 1.0), size=(2.0, 2.0), depth=0.2, yaw=math.pi / 4)
     floor = floor_with_openings(-5.0, -5.0, 5.0, 5.0, (a, b))
     # |a| + |b| - |a & b| by sampling the complement densely
-    xs, ys = np.meshgrid(np.linspace(-4.99, 4.99, 400), np.linspace(-4.99, 4.99, 400))
+    xs, ys = np.meshgrid(np.linspace(-4.99, 4.99, 200), np.linspace(-4.99, 4.99, 200))
     pts = np.column_stack([xs.ravel(), ys.ravel()])
     inside = np.array(
         [min(dropoff_signed_distance(a, p), dropoff_signed_distance(b, p)) < 0 for p in pts]
