@@ -106,7 +106,6 @@ class SafetyLayer:
         self._last_out: FloatArray | None = None  # the compiled step's output, if _v/_a are its views
         self._kernel: tuple[FloatArray, Any, tuple[str, ...]] | None = None
         self._forward = np.ascontiguousarray(forward_sector(profile.safety.field_of_view))
-        self._checked_sectors: tuple[Any, FloatArray] | None = None
 
     @property
     def velocity(self) -> FloatArray:
@@ -216,16 +215,10 @@ class SafetyLayer:
         )
 
     def _sectors(self, seen: npt.ArrayLike | None) -> FloatArray:
-        """(S, 2) contiguous checked sectors: the forward view for None, the last checked
-        array again when the caller passes the same one (the loop's fixed mount)."""
+        """(S, 2) contiguous checked sectors: the forward view for None."""
         if seen is None:
             return self._forward
-        cached = self._checked_sectors
-        if cached is not None and cached[0] is seen:
-            return cached[1]
-        checked = np.ascontiguousarray(check_sectors(seen))
-        self._checked_sectors = (seen, checked)
-        return checked
+        return np.ascontiguousarray(check_sectors(seen))
 
     def _step_reference(self, request: SafetyRequest) -> SafetyDecision:
         """:meth:`step` in numpy, 2-vector by 2-vector: the reference."""

@@ -273,7 +273,12 @@ class Tick:
 
 def _points_array(points: npt.ArrayLike) -> FloatArray:
     """(P, 2) float64 points as they are when they already are, else converted."""
-    if isinstance(points, np.ndarray) and points.dtype == np.float64 and points.ndim == 2:
+    if (
+        isinstance(points, np.ndarray)
+        and points.dtype == np.float64
+        and points.ndim == 2
+        and points.shape[1] == 2
+    ):
         return points
     return np.asarray(points, dtype=np.float64).reshape(-1, 2)
 
