@@ -23,6 +23,7 @@ import io
 import json
 import math
 import re
+import tomllib
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -93,10 +94,10 @@ class Task:
     @property
     def fingerprint(self) -> str:
         """A digest of everything that decides the task's rows: the controller (its
-        parameters too), operators, profile, perception, robot model and the scene file's
-        bytes. Written into each row; a result on disk counts as this task's only when it
+        parameters too), operators, profile, perception, robot model and the scene's
+        content. Written into each row; a result on disk counts as this task's only when it
         carries the same digest (``--resume`` after a change of settings runs it again).
-        The scene counts by its content, not by its comments or where it lies."""
+        The scene counts by its parsed content, not by its comments or where it lies."""
         scene_digest = _scene_digest(Path(self.scenario.scene_file))
         spec = {
             "controller": asdict(self.controller),
@@ -118,8 +119,6 @@ def _scene_digest(path: Path) -> str:
         return ""
     text = path.read_text(encoding="utf-8")
     if path.suffix == ".toml":
-        import tomllib
-
         try:
             text = json.dumps(tomllib.loads(text), sort_keys=True, default=repr)
         except tomllib.TOMLDecodeError:
