@@ -73,12 +73,12 @@ radius = 0.15
 """
 
 
-def _run(scene, profile):
+def _run(scene, profile, params=None):
     period = WHEELCHAIR_PERIOD if profile == "wheelchair" else None
     duration = min(scene.duration, SHIPPED_DURATION)
     return simulate(
         scene,
-        resolve_params(scene.params),
+        resolve_params(scene.params if params is None else params),
         profile=profile,
         duration=duration,
         control_period=period,
@@ -220,6 +220,24 @@ def test_sim_never_touches_anything_in_the_papers_layouts(layout, profile):
     s = _run(scene, profile).summary
     assert not s["collided"], s
     assert s["min_clearance_m"] > 0.0, s
+
+
+# the tuned preset was tuned on generated suite scenes, never on these
+TUNED_LAYOUTS = {
+    **{name: (lambda name=name: load_scene(name)) for name in SHIPPED},
+    **PAPER_LAYOUTS,
+}
+
+
+@pytest.mark.parametrize("layout", sorted(TUNED_LAYOUTS))
+def test_the_tuned_wheelchair_preset_never_touches_anything_or_moves_unasked(layout):
+    s = _run(TUNED_LAYOUTS[layout](), "wheelchair", params="wheelchair-tuned").summary
+    assert not s["collided"], s
+    assert s["min_clearance_m"] is not None and s["min_clearance_m"] > 0.0, s
+    # known residual (see docs/safety.md §2): a component against the command left from
+    # the previous period may brake down, and a turning command makes it one; measured
+    # here at most 3.1e-8 m in a run (exp1-seed4). A push would be millimetres or more.
+    assert s["unintended_motion_m"] < 1e-6
 
 
 def test_the_wheelchairs_clearance_is_measured_from_its_rectangle():
