@@ -83,6 +83,10 @@ class Perceived:
             tracks yet (for the velocity guard's braking only; empty by default).
         nearest_base: (P, 2) metres, base frame: each obstacle's X_o as one array, when
             the perceiver has it so (the oracle); None: read from ``obstacles``.
+        guard_points_world: (N, 2) metres, odometry frame: every point the velocity
+            guard brakes for (the points that bound each obstacle as seen from the
+            footprint, the parts remembered out of view, drop-off edges within range);
+            None: each obstacle's X_o.
     """
 
     obstacles: Sequence[Obstacle]
@@ -92,6 +96,7 @@ class Perceived:
     remembered: frozenset[int] = frozenset()
     hazards_world: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
     nearest_base: FloatArray | None = None
+    guard_points_world: FloatArray | None = None
 
     @property
     def points_base(self) -> FloatArray | None:
