@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from interfaces.drive import DriveLimits, respond
 from interfaces.state import RobotState
 from interfaces.validation import check_number
 from robot.errors import ParameterError
@@ -197,6 +198,38 @@ class DiffDriveRobot:
             pose = integrate_arc(pose, v, omega, duration)
         x, y, theta = pose
         self._state = DiffDriveState(s.t + dt, x, y, theta, v_left, v_right)
+        return self._state
+
+
+    def step_response(
+        self, v_left_cmd: float, v_right_cmd: float, dt: float, limits: DriveLimits
+    ) -> DiffDriveState:
+        """Advance ``dt`` seconds following the commanded wheel speeds (m/s) the way a real
+        drive does (:func:`interfaces.drive.respond`: first-order lag, acceleration,
+        deceleration and yaw-acceleration limits on (v, omega) scaled together), the
+        command first saturated to ``max_wheel_speed`` (both wheels together). The pose
+        moves along the exact arc of the step's mean (v, omega)."""
+        if not (math.isfinite(dt) and dt > 0):
+            message = f"DiffDriveRobot.step_response: dt must be a finite number > 0, got {dt!r}"
+            raise ParameterError(message)
+        if not (math.isfinite(v_left_cmd) and math.isfinite(v_right_cmd)):
+            message = (
+                f"DiffDriveRobot.step_response: wheel commands must be finite, "
+                f"got v_left={v_left_cmd!r}, v_right={v_right_cmd!r}"
+            )
+            raise ParameterError(message)
+        p = self.params
+        s = self._state
+        left, right = saturate_wheels(v_left_cmd, v_right_cmd, p.max_wheel_speed)
+        before = (s.speed, 0.0, s.omega(p.wheel_base))
+        after = respond(
+            before, (0.5 * (left + right), 0.0, (right - left) / p.wheel_base), dt, limits
+        )
+        v = 0.5 * (before[0] + after[0])
+        omega = 0.5 * (before[2] + after[2])
+        x, y, theta = integrate_arc(s.pose, v, omega, dt)
+        half = 0.5 * after[2] * p.wheel_base
+        self._state = DiffDriveState(s.t + dt, x, y, theta, after[0] - half, after[0] + half)
         return self._state
 
 

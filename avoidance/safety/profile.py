@@ -20,6 +20,12 @@ Profile file (TOML; every number SI, angles where named)::
     emergency_deceleration = 2.0  # m/s^2, what the drive delivers when braking hard
     angular_deceleration = 2.0    # rad/s^2, stopping a turn
 
+    [drive]                       # how the drive follows its command (interfaces.drive)
+    max_acceleration = 1.5        # m/s^2, (0, 20], at least comfort_acceleration
+    yaw_acceleration = 3.0        # rad/s^2, (0, 100], at least angular_deceleration
+    response_time = 0.2           # s, [0, 2]: first-order time constant of the response
+    # the drive's hardest braking is limits.emergency_deceleration
+
     [safety]
     enabled = true                # false: the layer passes the model's velocity through
     yield = false                 # true: the paper's evasive motion, into seen space only
@@ -43,6 +49,8 @@ import numpy.typing as npt
 
 from avoidance.footprint import Footprint, FootprintError
 from avoidance.safety.errors import ProfileError
+from interfaces.drive import DriveLimits
+from interfaces.errors import ValidationError
 from interfaces.toml_files import read_toml
 from interfaces.validation import check_number
 
@@ -50,7 +58,11 @@ PROFILES_DIR = Path(__file__).resolve().parent.parent / "profiles"
 
 FloatArray = npt.NDArray[np.float64]
 
-_TOP = {"name", "description", "reference_radius", "footprint", "limits", "safety"}
+_TOP = {"name", "description", "reference_radius", "footprint", "limits", "drive", "safety"}
+_DRIVE = {"max_acceleration", "yaw_acceleration", "response_time"}
+#: The response time assumed when a profile file has no [drive] table (s): a powered
+#: chair's, the slowest of the drives WallGuard ships.
+DEFAULT_RESPONSE_TIME = 0.2
 _FOOTPRINT = {"shape", "radius", "length", "width", "rotation_centre"}
 _LIMITS = {
     "max_speed",
@@ -126,6 +138,22 @@ class Limits:
 
 
 @dataclass(frozen=True, slots=True)
+class Drive:
+    """How the robot's drive follows its command (the ``[drive]`` table).
+
+    Attributes:
+        max_acceleration: m/s^2, (0, 20] and >= the comfort acceleration (inf: ideal).
+        yaw_acceleration: rad/s^2, (0, 100] and >= the angular deceleration (inf: ideal).
+        response_time: seconds, [0, 2]: the first-order time constant (about 0.2 s for a
+            powered chair; 0: the drive follows at once).
+    """
+
+    max_acceleration: float = math.inf
+    yaw_acceleration: float = math.inf
+    response_time: float = DEFAULT_RESPONSE_TIME
+
+
+@dataclass(frozen=True, slots=True)
 class SafetySettings:
     """The safety layer's switches and margins.
 
@@ -194,12 +222,56 @@ class RobotProfile:
     reference_radius: float = 0.17
     description: str = ""
     source: str = ""
+    drive_table: Drive | None = None
 
     def __post_init__(self) -> None:
         r = check_number(
             "reference_radius (m)", self.reference_radius, low=0.0, high=2.0, error=ProfileError
         )
         object.__setattr__(self, "reference_radius", r)
+        table = self.drive_table
+        if table is not None:
+            lim = self.limits
+            if table.max_acceleration < lim.comfort_acceleration:
+                message = (
+                    "drive.max_acceleration must be >= limits.comfort_acceleration (the drive "
+                    f"must deliver the comfortable output), got {table.max_acceleration!r} "
+                    f"< {lim.comfort_acceleration!r}"
+                )
+                raise ProfileError(message)
+            if table.yaw_acceleration < lim.angular_deceleration:
+                message = (
+                    "drive.yaw_acceleration must be >= limits.angular_deceleration, got "
+                    f"{table.yaw_acceleration!r} < {lim.angular_deceleration!r}"
+                )
+                raise ProfileError(message)
+        try:
+            self.drive  # noqa: B018 - the drive's own ranges, checked once here
+        except ValidationError as exc:
+            message = f"[drive] {exc}"
+            raise ProfileError(message) from exc
+
+    @property
+    def drive(self) -> DriveLimits:
+        """The drive's response (:mod:`interfaces.drive`): the ``[drive]`` table, its
+        hardest braking the emergency deceleration. Without a table: accelerating and
+        turning as hard as it brakes, with :data:`DEFAULT_RESPONSE_TIME` of lag (an ideal
+        drive for a profile with no limits, the ``paper`` one)."""
+        lim = self.limits
+        table = self.drive_table
+        if table is None:
+            if not lim.finite:
+                return DriveLimits()
+            table = Drive(
+                max_acceleration=max(lim.emergency_deceleration, lim.comfort_acceleration),
+                yaw_acceleration=lim.angular_deceleration,
+            )
+        return DriveLimits(
+            max_acceleration=table.max_acceleration,
+            max_deceleration=lim.emergency_deceleration,
+            max_yaw_acceleration=table.yaw_acceleration,
+            response_time=table.response_time,
+        )
         if self.safety.enabled and not self.limits.finite:
             message = (
                 "the safety layer needs finite limits: set every [limits] value or "
@@ -221,12 +293,18 @@ class RobotProfile:
     def to_dict(self) -> dict[str, Any]:
         """The profile file's structure (round-trips through :func:`profile_from_dict`)."""
         lim = self.limits
+        drive = self.drive_table
         return {
             "name": self.name,
             "description": self.description,
             "reference_radius": self.reference_radius,
             "footprint": self.footprint.to_dict(),
             "limits": {name: getattr(lim, name) for name in sorted(_LIMITS)},
+            **(
+                {}
+                if drive is None
+                else {"drive": {name: getattr(drive, name) for name in sorted(_DRIVE)}}
+            ),
             "safety": {
                 "enabled": self.safety.enabled,
                 "yield": self.safety.yield_,
@@ -263,6 +341,7 @@ def profile_from_dict(data: dict[str, Any], where: str = "profile") -> RobotProf
     fp = _table(data, "footprint", _FOOTPRINT, where)
     limits = _table(data, "limits", _LIMITS, where)
     safety = _table(data, "safety", _SAFETY, where)
+    drive = _table(data, "drive", _DRIVE, where) if "drive" in data else None
     missing = sorted(_LIMITS - set(limits))
     if missing:
         message = f"{where}: [limits] is missing {missing!r} (use inf with the layer off)"
@@ -303,7 +382,29 @@ def profile_from_dict(data: dict[str, Any], where: str = "profile") -> RobotProf
             stop_margin=safety.get("stop_margin", 0.05),
             field_of_view=math.radians(fov_deg),
         )
+        drive_table = None
+        if drive is not None:
+            values = {}
+            for key, high, low_open in (
+                ("max_acceleration", 20.0, True),
+                ("yaw_acceleration", 100.0, True),
+                ("response_time", 2.0, False),
+            ):
+                if key not in drive:
+                    message = f"[drive] is missing {key!r}; expected {sorted(_DRIVE)!r}"
+                    raise ProfileError(message)
+                values[key] = check_number(
+                    f"[drive] {key}",
+                    drive[key],
+                    low=0.0,
+                    low_open=low_open,
+                    high=high,
+                    allow_inf=key != "response_time",
+                    error=ProfileError,
+                )
+            drive_table = Drive(**values)
         return RobotProfile(
+            drive_table=drive_table,
             name=data.get("name", ""),
             description=data.get("description", ""),
             footprint=footprint,
@@ -343,7 +444,9 @@ def profile_names() -> list[str]:
 
 
 __all__ = [
+    "DEFAULT_RESPONSE_TIME",
     "PROFILES_DIR",
+    "Drive",
     "Limits",
     "RobotProfile",
     "SafetySettings",

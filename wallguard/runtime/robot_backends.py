@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from interfaces.drive import DRIVE_STEP, DriveLimits, respond
 from interfaces.frames import Frame
 from interfaces.scene import Scene
 from robot.diffdrive import DiffDriveParams, DiffDriveRobot, wrap_angle
@@ -41,7 +42,10 @@ class SimRobot:
     """A simulated differential drive that follows the run's clock.
 
     :meth:`drive` sets the wheel command; :meth:`advance` integrates up to the clock
-    time in steps of at most ``max_step`` seconds with that command held.
+    time in steps of at most ``max_step`` seconds with that command held. With ``drive``
+    (a robot profile's :class:`~interfaces.drive.DriveLimits`) the velocity follows the
+    command as that drive does (lag, acceleration and braking limits); without it the
+    wheels ramp at ``params.max_wheel_accel`` (the plant of the paper's tracker).
     """
 
     def __init__(
@@ -50,9 +54,11 @@ class SimRobot:
         params: DiffDriveParams | None = None,
         *,
         start_time: float = 0.0,
-        max_step: float = 0.005,
+        max_step: float = DRIVE_STEP,
+        drive: DriveLimits | None = None,
     ) -> None:
         self.params = params if params is not None else DiffDriveParams()
+        self.drive_limits = drive
         self.body = DiffDriveRobot(self.params, pose)
         self._t = start_time
         self._command = (0.0, 0.0)
@@ -79,9 +85,13 @@ class SimRobot:
 
     def advance(self, now: float) -> None:
         remaining = now - self._t
+        limits = self.drive_limits
         while remaining > 1e-12:
             h = min(self.max_step, remaining)
-            self.body.step(self._command[0], self._command[1], h)
+            if limits is None:
+                self.body.step(self._command[0], self._command[1], h)
+            else:
+                self.body.step_response(self._command[0], self._command[1], h, limits)
             remaining -= h
         self._t = max(self._t, now)
 
@@ -105,6 +115,10 @@ class PointMassRobot:
         velocity: (vx, vy) m/s it already moves at (the paper's runs start at speed).
         start_time: the clock time of ``pose``, seconds.
         log: keep the path sub-step by sub-step (:meth:`path`).
+        drive: how the mass follows its commanded velocity (a robot profile's
+            :class:`~interfaces.drive.DriveLimits`: lag, acceleration and braking limits,
+            integrated every :data:`~interfaces.drive.DRIVE_STEP`); None or an ideal
+            drive: exactly at the command (the paper's point mass).
     """
 
     holonomic = True
@@ -116,7 +130,9 @@ class PointMassRobot:
         *,
         start_time: float = 0.0,
         log: bool = False,
+        drive: DriveLimits | None = None,
     ) -> None:
+        self.drive_limits = drive if drive is not None and not drive.ideal else None
         self._x, self._y, self._theta = (float(v) for v in pose)
         self.log: list[FloatArray] | None = [] if log else None
         if log:
@@ -163,10 +179,13 @@ class PointMassRobot:
         self.stop()
 
     def stop(self) -> None:
+        """Command a stop: at once for the paper's mass, braking within the drive's limits
+        for one with a drive (a real base cannot stop in no time)."""
         self._profile = np.zeros((1, 2))
         self._step = math.inf
         self._segment, self._segment_left = 0, math.inf
-        self._v = (0.0, 0.0)
+        if self.drive_limits is None:
+            self._v = (0.0, 0.0)
 
     def advance(self, now: float) -> None:
         remaining = now - self._t
@@ -174,6 +193,10 @@ class PointMassRobot:
             return
         if self._heading is not None:
             self._theta = self._heading
+        if self.drive_limits is not None:
+            self._advance_with_drive(remaining, self.drive_limits)
+            self._t = now
+            return
         path = self._profile
         last = len(path) - 1
         k = self._segment
@@ -217,6 +240,36 @@ class PointMassRobot:
             k_end, left = k_end + 1, self._step
         self._segment, self._segment_left = k_end, left
         self._t = now
+
+    def _advance_with_drive(self, remaining: float, limits: DriveLimits) -> None:
+        """Move ``remaining`` seconds with the velocity following the commanded profile
+        through the drive's response (the segment in force at each step is the command)."""
+        path = self._profile
+        last = len(path) - 1
+        k, left = self._segment, self._segment_left
+        vx, vy = self._v
+        t = self._t
+        rows: list[tuple[float, float, float, float, float, float]] = []
+        while remaining > 1e-12:
+            h = min(DRIVE_STEP, remaining, left) if left > 1e-12 else min(DRIVE_STEP, remaining)
+            command = (float(path[k, 0]), float(path[k, 1]), 0.0)
+            nx, ny, _ = respond((vx, vy, 0.0), command, h, limits)
+            self._x += 0.5 * (vx + nx) * h
+            self._y += 0.5 * (vy + ny) * h
+            vx, vy = nx, ny
+            t += h
+            remaining -= h
+            left -= h
+            if left <= 1e-12 and k < last:
+                k, left = k + 1, self._step
+            if self.log is not None:
+                rows.append((t, self._x, self._y, self._theta, vx, vy))
+        if k == last:
+            left = math.inf
+        self._segment, self._segment_left = k, left
+        self._v = (vx, vy)
+        if self.log is not None and rows:
+            self.log.append(np.array(rows, dtype=np.float64))
 
     def path(self) -> FloatArray:
         """(N, 6) rows (t, x, y, theta, vx, vy) at the end of every sub-step moved so
