@@ -204,7 +204,8 @@ def test_the_checker_agrees_with_fcl_on_random_boxes() -> None:
     rng = np.random.default_rng(14)
     agreed = 0
     for _ in range(200):
-        pose = (*rng.uniform(-1, 1, 2), rng.uniform(-math.pi, math.pi))
+        x, y, theta = rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-math.pi, math.pi)
+        pose = (float(x), float(y), float(theta))
         center = tuple(rng.uniform(-2.5, 2.5, 2))
         size = tuple(rng.uniform(0.05, 1.5, 2))
         yaw = rng.uniform(-math.pi, math.pi)
