@@ -31,7 +31,7 @@ from .exact_clearance import (
     read_trajectory,
 )
 
-WALL_OBJ = Path(__file__).parent / "data" / "guarantee" / "wall3m.obj"
+WALL_OBJ = Path(__file__).parent / "data" / "guarantee" / "meshes" / "wall3m.obj"
 CHAIR = Outline("rectangle", length=1.10, width=0.66, rotation_centre=(-0.25, 0.0))
 CREATE2 = Outline("circle", radius=0.17)
 
