@@ -2,7 +2,8 @@
 the inner loops of :class:`wallguard.runtime.perceivers.SceneGeometry`; and the two
 per-frame steps of a simulation that numpy spends a dozen small calls on: a planar
 frame change of a point set (:func:`inverse_rigid_transform`) and the point mass's path along
-its sub-step velocities (:func:`integrate_path`).
+its sub-step velocities (:func:`integrate_path`); and the guard's points within reach of a
+footprint (:func:`nearest_to_footprint`, :mod:`wallguard.runtime.guard_points`).
 
 Footprints are points (kind 0), circles (1, ``radius``) and boxes (2, half sizes
 ``half``, turned by the angle whose cosine and sine are ``cos``, ``sin``); kind 3
@@ -101,6 +102,53 @@ def signed_distances(
 
 
 @nb.njit(cache=True, nogil=True)
+def nearest_to_footprint(
+    points: FloatArray,
+    x: float,
+    y: float,
+    c: float,
+    s: float,
+    cx: float,
+    cy: float,
+    rectangle: bool,
+    hx: float,
+    hy: float,
+    radius: float,
+    limit: float,
+    max_points: int,
+) -> tuple[npt.NDArray[np.int64], FloatArray]:
+    """The finite points within ``limit`` metres of a footprint's boundary, nearest first, at
+    most ``max_points``: their indices into ``points`` ((N, 2) metres) and their signed
+    distances (negative inside).
+
+    The robot's rotation centre is at (x, y) heading atan2(s, c); the footprint's centre
+    sits at (cx, cy) in its base frame; a rectangle has half sides (hx, hy), a circle
+    ``radius`` (the arithmetic of :meth:`avoidance.footprint.Footprint.nearest`)."""
+    index = np.empty(points.shape[0], dtype=np.int64)
+    gaps = np.empty(points.shape[0])
+    n = 0
+    for k in range(points.shape[0]):
+        px = points[k, 0] - x
+        py = points[k, 1] - y
+        if not (math.isfinite(px) and math.isfinite(py)):
+            continue
+        lx = c * px + s * py - cx
+        ly = -s * px + c * py - cy
+        if rectangle:
+            qx = abs(lx) - hx
+            qy = abs(ly) - hy
+            d = math.hypot(max(qx, 0.0), max(qy, 0.0)) + min(max(qx, qy), 0.0)
+        else:
+            d = math.hypot(lx, ly) - radius
+        if d <= limit:
+            index[n] = k
+            gaps[n] = d
+            n += 1
+    order = np.argsort(gaps[:n])[:max_points]
+    return index[:n][order], gaps[:n][order]
+
+
+@nb.njit(cache=True, nogil=True)
 def inverse_rigid_transform(
     points: FloatArray, tx: float, ty: float, c: float, s: float, out: FloatArray
 ) -> None:
@@ -145,5 +193,6 @@ __all__ = [
     "integrate_path",
     "inverse_rigid_transform",
     "nearest_points",
+    "nearest_to_footprint",
     "signed_distances",
 ]

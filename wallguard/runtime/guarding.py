@@ -20,10 +20,12 @@ scene's ``[robot] profile``, else ``create2``):
 5. **the latency** the layer assumes is the frame's age plus the command period (the loop
    measures both; the profile's ``latency_budget`` is the least it assumes).
 
-With exact obstacles and a footprint that is not the scene's circle, the oracle's one
-point per obstacle (nearest the robot's centre) is not the point nearest the boundary:
-:class:`OutlinePerceiver` adds each obstacle's outline, sampled every
-:data:`OUTLINE_SPACING` metres, as braking points (``Perceived.hazards_world``).
+The guard brakes for the points that bound each obstacle as seen from the footprint,
+not for one point per obstacle (the one nearest the robot's centre is not the one
+nearest a wheelchair's corner): :mod:`wallguard.runtime.guard_points` builds them from
+every source (``Perceived.guard_points_world``); :class:`OutlinePerceiver` gives an
+oracle built without the footprint the scene's outlines, sampled every
+:data:`OUTLINE_SPACING` metres.
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ import numpy.typing as npt
 
 from avoidance.footprint import model_points
 from avoidance.safety import ProfileError, RobotProfile, SafetyLayer, load_profile
+from wallguard.runtime.guard_points import GUARD_RANGE, GUARD_SPACING
 
 if TYPE_CHECKING:
     from interfaces.frames import Frame
@@ -50,13 +53,17 @@ Pose = tuple[float, float, float]
 
 #: The robot profile of a run that names none (the Create 2 of the shipped scenes).
 DEFAULT_PROFILE = "create2"
-#: Metres between the outline points of exact obstacles given to the guard for a
-#: footprint that is not the scene's circle (a corner can poke at most half of it
-#: between two points of a straight edge: well inside the stop margin).
-OUTLINE_SPACING = 0.02
+#: Metres between the outline points of exact obstacles given to the guard (a corner can
+#: poke at most half of it between two points of a straight edge: well inside the stop
+#: margin); :data:`wallguard.runtime.guard_points.GUARD_SPACING`.
+OUTLINE_SPACING = GUARD_SPACING
 #: Metres beyond the footprint within which outline points are passed on (the longest
-#: stop of a shipped profile, 1.5 m/s at 1 m/s^2 comfort with its latency, is 1.7 m).
-OUTLINE_RANGE = 3.0
+#: stop of a shipped profile, 1.5 m/s at 1 m/s^2 comfort with its latency, is 1.7 m);
+#: :data:`wallguard.runtime.guard_points.GUARD_RANGE`.
+OUTLINE_RANGE = GUARD_RANGE
+#: Metres between the outline samples of boxes, drop-offs and mesh sections in
+#: :func:`footprint_clearances` (the clearance metric).
+CLEARANCE_SPACING = 0.005
 
 
 def resolve_profile(
@@ -180,9 +187,18 @@ def needs_outline(profile: RobotProfile, scene: Scene) -> bool:
 
 
 class OutlinePerceiver:
-    """An exact perceiver (the oracle) whose report gains every obstacle's outline near the
-    robot as braking points (``Perceived.hazards_world``, odometry frame = world frame in
-    simulation): the guard then sees the point nearest any part of the footprint."""
+    """An exact perceiver (the oracle) whose report carries the guard's points for a
+    footprint: every obstacle's outline within reach of ``footprint`` (a mesh's
+    cross-section), nearest first, built by the one function every source uses
+    (:class:`wallguard.runtime.guard_points.SceneOutlines`), in
+    ``Perceived.guard_points_world``. The same points are also appended to
+    ``Perceived.hazards_world``, which the loop passes to the guard as it is today
+    (before the loop reads ``guard_points_world``).
+
+    An :class:`~wallguard.runtime.perceivers.OraclePerceiver` fills
+    ``guard_points_world`` itself (the same function, with its own footprint): those
+    points are passed on as they are.
+    """
 
     def __init__(
         self,
@@ -192,38 +208,26 @@ class OutlinePerceiver:
         *,
         spacing: float = OUTLINE_SPACING,
         reach: float = OUTLINE_RANGE,
+        footprint: Any = None,
     ) -> None:
-        from wallguard.evaluation.world import World
+        from wallguard.runtime.guard_points import GuardPointParams, SceneOutlines
 
         self.perceiver = perceiver
         self.true_pose = true_pose
-        self.world = World(scene)
-        self.spacing = spacing
-        self.reach = reach
-        self._static = (
-            None if self.world.moving.any() else self.world.surface_samples(0.0, spacing)[0]
-        )
+        self.footprint = footprint
+        self.outlines = SceneOutlines(scene, GuardPointParams(spacing=spacing, reach=reach))
 
     def perceive(self, frame: Frame, pose: Pose) -> Perceived:
         perceived = self.perceiver.perceive(frame, pose)
-        if self._static is not None:
-            points = self._static
-        else:
-            points = self.world.surface_samples(frame.timestamp, self.spacing)[0]
-        seen_from = self.true_pose() if self.true_pose is not None else pose
-        if len(points):
-            gap = np.hypot(points[:, 0] - seen_from[0], points[:, 1] - seen_from[1])
-            points = points[gap <= self.reach]
-        # the loop's odometry frame is the world frame here; for a robot whose odometry
-        # drifts from the truth the points move with it as the oracle's do
-        if seen_from != pose and len(points):
-            from wallguard.runtime.loop import base_to_world, world_to_base
-
-            points = base_to_world(pose, world_to_base(seen_from, points))
+        points = perceived.guard_points_world
+        if points is None:  # an oracle of its own, not OraclePerceiver
+            seen_from = self.true_pose() if self.true_pose is not None else pose
+            t = frame.timestamp - float(getattr(self.perceiver, "time_offset", 0.0))
+            points = self.outlines.guard_points(t, seen_from, pose, self.footprint).points
         hazards = np.concatenate(
             [np.asarray(perceived.hazards_world, dtype=np.float64).reshape(-1, 2), points]
         )
-        return replace(perceived, hazards_world=hazards)
+        return replace(perceived, hazards_world=hazards, guard_points_world=points)
 
 
 class RunningSafetyFigures:
@@ -305,38 +309,41 @@ def footprint_clearances(
 ) -> FloatArray:
     """(T,) metres: the smallest signed clearance between the profile's footprint at each of
     ``poses`` ((T, 3) x, y, theta) at ``times`` ((T,) s) and the scene's obstacles and
-    drop-offs; negative on contact; NaN without any. Points and circles are exact, boxes,
-    drop-offs and meshes through their outlines every 5 mm (a corner between two outline
-    points of a straight edge is off by at most 2.5 mm)."""
+    drop-offs; negative on contact; NaN without any. Points and circles are exact; boxes
+    and drop-off openings through their outlines every 5 mm, meshes through their
+    cross-section between the floor and :data:`datasets.sections.SECTION_TOP` sampled
+    every 5 mm (:func:`wallguard.runtime.guard_points.scene_outline`): a corner between two
+    samples of a straight edge is off by at most 2.5 mm."""
     from interfaces.scene import CircleObstacle, PointObstacle
-    from wallguard.evaluation.world import World
+    from wallguard.runtime.guard_points import scene_outline
 
     poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
     times = np.asarray(times, dtype=np.float64).reshape(-1)
     out = np.full(len(poses), np.nan)
-    world = World(scene)
-    if world.count == 0 or len(poses) == 0:
+    count = len(scene.obstacles) + len(scene.dropoffs)
+    if count == 0 or len(poses) == 0:
         return out
     fp = profile.footprint
     rows, radii, speeds = [], [], []
-    for k, o in enumerate(scene.obstacles):
+    for o in scene.obstacles:
         if isinstance(o, (PointObstacle, CircleObstacle)):
             rows.append(o.position if isinstance(o, PointObstacle) else o.center)
             radii.append(o.radius if isinstance(o, CircleObstacle) else 0.0)
-            speeds.append(world.velocities[k])
-    pts, owner = world.surface_samples(0.0, 0.005)
+            speeds.append(o.velocity)
+    pts, owner, owner_velocity = scene_outline(scene, CLEARANCE_SPACING)
     exact = np.array(
         [isinstance(o, (PointObstacle, CircleObstacle)) for o in scene.obstacles]
-        + [False] * (world.count - len(scene.obstacles)),
+        + [False] * len(scene.dropoffs),
         dtype=bool,
     )
-    index = owner.astype(np.int64)
-    keep = ~exact[index]
+    keep = ~exact[owner]
     points = np.concatenate([np.asarray(rows, dtype=np.float64).reshape(-1, 2), pts[keep]])
     velocity = np.concatenate(
-        [np.asarray(speeds, dtype=np.float64).reshape(-1, 2), world.velocities[index[keep]]]
+        [np.asarray(speeds, dtype=np.float64).reshape(-1, 2), owner_velocity[keep]]
     )
     grow = np.concatenate([np.asarray(radii, dtype=np.float64), np.zeros(int(keep.sum()))])
+    if len(points) == 0:
+        return out
     chunk = max(1, 2_000_000 // max(len(points), 1))
     for first in range(0, len(poses), chunk):
         p = poses[first : first + chunk]

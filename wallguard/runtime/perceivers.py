@@ -220,8 +220,11 @@ def _primitive_geometry(
 
 class SceneGeometry:
     """A scene's exact footprints as arrays: nearest points and signed clearances of
-    every obstacle at once (points, circles and boxes vectorised; meshes through
-    ``datasets.geometry``), the cost of a simulation's oracle and of its clearance.
+    every obstacle at once (points, circles and boxes vectorised), the cost of a
+    simulation's oracle and of its clearance. A mesh's nearest point is that of its
+    cross-section between the floor and :data:`datasets.sections.SECTION_TOP` (sampled
+    every 5 mm, :mod:`datasets.sections`; not its vertices), its clearance from the
+    scene's robot cylinder python-fcl's exact distance to its triangles.
 
     Drop-offs come after the obstacles (index ``P + j``): their edge is a box's boundary
     (nearest point from outside and inside), their clearance the signed distance to the
@@ -262,6 +265,26 @@ class SceneGeometry:
                 self.origin[k] = item.position[:2]
         self.meshes = np.nonzero(self.kind == self.MESH)[0]
         self._mesh_clearance: Any = None
+        self._sections: dict[int, FloatArray] = {}
+
+    def _mesh_nearest(self, m: int, p: FloatArray, t: float) -> FloatArray:
+        """The point of mesh ``m``'s cross-section between the floor and
+        :data:`datasets.sections.SECTION_TOP` (sampled every 5 mm) nearest ``p`` at time
+        ``t``; the nearest point of its whole ground projection when no part of it is that
+        low."""
+        samples = self._sections.get(m)
+        if samples is None:
+            from datasets.sections import mesh_section_points
+
+            mesh = self.scene.obstacles[m]
+            assert isinstance(mesh, MeshObstacle)
+            samples = mesh_section_points(mesh, 0.0, spacing=0.005)
+            self._sections[m] = samples
+        if len(samples) == 0:
+            return nearest_point_xy(self.scene.obstacles[m], p, t)
+        at = samples + t * self.velocity[m]
+        k = int(np.argmin(np.hypot(at[:, 0] - p[0], at[:, 1] - p[1])))
+        return np.asarray(at[k], dtype=np.float64)
 
     def nearest(self, centre: npt.ArrayLike, t: float = 0.0) -> FloatArray:
         """(P + J, 2) metres, world frame: each footprint's point nearest ``centre``
@@ -284,7 +307,7 @@ class SceneGeometry:
             out,
         )
         for m in self.meshes:
-            out[m] = nearest_point_xy(self.scene.obstacles[m], p, t)
+            out[m] = self._mesh_nearest(int(m), p, t)
         return out
 
     def clearances(self, centres: npt.ArrayLike, times: npt.ArrayLike) -> FloatArray:
@@ -374,6 +397,11 @@ class OraclePerceiver:
     obstacle at its edge: the opening's boundary point nearest the robot (id: after the
     scene's obstacles). Obstacles farther than ``max_range`` metres are left out (the
     model ignores them anyway beyond its outermost wall).
+
+    ``Perceived.guard_points_world`` holds every obstacle's outline (a mesh's cross-section)
+    within reach of ``footprint``, nearest first
+    (:class:`wallguard.runtime.guard_points.SceneOutlines`); without a footprint ranged
+    from the robot's centre.
     """
 
     def __init__(
@@ -383,11 +411,17 @@ class OraclePerceiver:
         *,
         max_range: float = math.inf,
         time_offset: float = 0.0,
+        footprint: Any = None,
+        guard_params: Any = None,
     ) -> None:
+        from wallguard.runtime.guard_points import SceneOutlines
+
         self.scene = scene
         self.true_pose = true_pose
         self.max_range = max_range
         self.time_offset = time_offset
+        self.footprint = footprint
+        self.outlines = SceneOutlines(scene, guard_params)
         self.geometry = SceneGeometry(scene)
         self._geometry = [_primitive_geometry(o) for o in scene.obstacles]
         self._velocities = self.geometry.velocity
@@ -467,12 +501,14 @@ class OraclePerceiver:
             lambda: self._build(t, seen_from, keep, nearest_base), len(keep)
         )
         velocities = self._velocities.copy() if keep is self._all else self._velocities[keep]
+        guard = self.outlines.guard_points(t, seen_from, pose, self.footprint)
         return Perceived(
             obstacles=obstacles,
             velocities_world=velocities,
             timings=_NO_TIMINGS,
             hazards_world=_NO_HAZARDS,
             nearest_base=nearest_base,
+            guard_points_world=guard.points,
         )
 
 
