@@ -27,7 +27,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -35,13 +35,22 @@ import numpy.typing as npt
 from avoidance import ImpedanceParams
 from interfaces.scene import Scene
 from wallguard.files import write_atomic, write_json_atomic
+from wallguard.runs import (
+    REST_SPEED,
+    TRAJECTORY_COLUMNS,
+    RobotKind,
+    goal_reached,
+    guard_summary,
+    read_trajectory,
+    strict_json,
+    summarise,
+)
 
 if TYPE_CHECKING:
     from avoidance.safety import RobotProfile
     from avoidance.safety.contract import VelocityGuard
     from wallguard.runtime.loop import Tick
 
-RobotKind = Literal["pointmass", "diffdrive"]
 FloatArray = npt.NDArray[np.float64]
 
 #: The model's sub-step in simulation, seconds: far below the ~0.8 s period of the
@@ -51,11 +60,6 @@ INTEGRATION_STEP = 0.001
 #: this often; the model's sub-steps and the point mass's path stay at
 #: :data:`INTEGRATION_STEP`, trajectory rows at the scene's ``dt``).
 ORACLE_CONTROL_PERIOD = 0.02
-#: Speed below which the robot counts as at rest, m/s.
-REST_SPEED = 0.01
-
-TRAJECTORY_COLUMNS = ("t", "x", "y", "theta", "vx", "vy", "speed", "fx", "fy", "clearance")
-
 #: Obstacle source: (time s, robot pose (x, y, theta)) -> (positions (P,2), velocities (P,2)), world frame.
 ObstacleSource = Callable[[float, tuple[float, float, float]], tuple[FloatArray, FloatArray]]
 
@@ -68,8 +72,9 @@ class SimulationResult:
     """A finished run.
 
     Attributes:
-        trajectory: (T, 10) float64, columns :data:`TRAJECTORY_COLUMNS` (SI units), one
-            row per control period.
+        trajectory: (T, 13) float64, columns :data:`wallguard.runs.TRAJECTORY_COLUMNS`
+            (SI units): the executed motion, one row per ``scene.dt`` (the point mass) or
+            per control period (the differential drive).
         summary: the metrics written to ``summary.json`` (docs/simulation.md).
         params: the resolved parameters.
         ticks: the loop's ticks (what the robot was commanded, per control period).
@@ -95,15 +100,21 @@ def nominal_velocity(scene: Scene, position: FloatArray) -> FloatArray:
     return to_goal / distance * robot.speed
 
 
-def diffdrive_speed_limit(scene: Scene) -> float:
-    """The differential drive's speed limit: the scene's, capped at the Create 2's wheels."""
+def diffdrive_speed_limit(scene: Scene, profile: RobotProfile | None = None) -> float:
+    """The differential drive's speed limit: the scene's, capped at the Create 2's wheels
+    unless the profile states its own top speed (a wheelchair's 1.5 m/s; the run's limit
+    is then the smaller of the scene's and the profile's, :func:`guarding_for`)."""
+    if profile is not None and math.isfinite(profile.limits.max_speed):
+        return scene.robot.max_speed
     return min(CREATE2_MAX_WHEEL_SPEED, scene.robot.max_speed)
 
 
-def speed_limit(scene: Scene, robot: RobotKind) -> float:
-    """The run's speed limit, m/s: the scene's ``max_speed`` (the point mass), capped at
-    the Create 2's wheels for the differential drive."""
-    return scene.robot.max_speed if robot == "pointmass" else diffdrive_speed_limit(scene)
+def speed_limit(scene: Scene, robot: RobotKind, profile: RobotProfile | None = None) -> float:
+    """The run's speed limit, m/s: the scene's ``max_speed`` (the point mass), for the
+    differential drive :func:`diffdrive_speed_limit`."""
+    if robot == "pointmass":
+        return scene.robot.max_speed
+    return diffdrive_speed_limit(scene, profile)
 
 
 class SourcePerceiver:
@@ -181,7 +192,8 @@ def simulate(
     metrics.
 
     Args:
-        robot: "pointmass" (the paper's model) or "diffdrive" (tracker, eqs. 11-13).
+        robot: "pointmass" (the paper's model) or "diffdrive" (tracker, eqs. 11-13); both
+            follow their commands within the profile's drive (``profile.drive``).
         obstacles: where X_o comes from; default the scene's exact geometry.
         integration_step: the model's longest sub-step, seconds.
         control_period: seconds between frames (perception, the guard, the tracker, a
@@ -195,17 +207,15 @@ def simulate(
             scene's ``[robot] profile``, else ``create2``. ``"paper"`` is the model alone.
     """
     from interfaces.validation import check_number
-    from wallguard.runtime.frame_sources import TickFrames
+    from wallguard.runs import make_backend, run_loop, wheel_base
     from wallguard.runtime.guarding import (
         OutlinePerceiver,
         guarding_for,
         needs_outline,
         resolve_profile,
     )
-    from wallguard.runtime.loop import Loop, LoopParams, run_virtual
     from wallguard.runtime.operators import scene_operator
     from wallguard.runtime.perceivers import OraclePerceiver
-    from wallguard.runtime.robot_backends import PointMassRobot, SimRobot
 
     if control_period is None:
         control_period = max(scene.dt, ORACLE_CONTROL_PERIOD) if obstacles is None else scene.dt
@@ -221,8 +231,8 @@ def simulate(
     chosen = resolve_profile(profile, scene)
     guarding = guarding_for(
         chosen,
-        speed_limit=speed_limit(scene, robot),
-        wheel_base=r.wheel_base if robot == "diffdrive" else None,
+        speed_limit=speed_limit(scene, robot, chosen),
+        wheel_base=wheel_base(scene, chosen) if robot == "diffdrive" else None,
     )
     limit = guarding.speed_limit
     if guard is None:
@@ -232,296 +242,97 @@ def simulate(
     if not stop_at_goal:
         operator = _Endless(operator)
     requested = nominal_velocity(scene, np.array(start[:2]))
-    backend: Any
-    if robot == "pointmass":
-        # the paper's robot starts at the nominal velocity (within the limit)
-        v0 = requested * min(1.0, limit / max(float(np.hypot(*requested)), 1e-12))
-        backend = PointMassRobot(start, (float(v0[0]), float(v0[1])), log=True)
-    else:
-        # the differential drive starts at rest and accelerates within its wheel limits
-        # (the tracker's: with the layer on, braking as hard as the profile's emergency)
-        v0 = np.zeros(2)
-        assert guarding.tracker is not None
-        backend = SimRobot(start, guarding.tracker.drive_params())
-    tracker = guarding.tracker
+    # the paper's robot starts at the nominal velocity (within the limit); the
+    # differential drive starts at rest and accelerates within its drive's limits
+    v0 = requested * min(1.0, limit / max(float(np.hypot(*requested)), 1e-12))
+    backend = make_backend(
+        scene, chosen, robot, guarding=guarding, start_velocity=v0, log=robot == "pointmass"
+    )
     perceiver: Any = (
-        OraclePerceiver(scene, backend.true_pose)
+        OraclePerceiver(scene, backend.robot.true_pose)
         if obstacles is None
-        else SourcePerceiver(obstacles, backend.true_pose)
+        else SourcePerceiver(obstacles, backend.robot.true_pose)
     )
     if obstacles is None and guard is not None and needs_outline(chosen, scene):
-        perceiver = OutlinePerceiver(perceiver, scene, backend.true_pose)
-    settings = LoopParams(
-        speed_limit=limit,
-        frame_period=period,
-        max_step=max(0.2, 2.0 * period),
-        stall_timeout=max(0.15, 3.0 * period),
-    )
-    loop = Loop(
+        perceiver = OutlinePerceiver(perceiver, scene, backend.robot.true_pose)
+    ran = run_loop(
+        backend,
         perceiver,
         params,
         operator,
-        backend,
-        tracker=tracker,
-        settings=settings,
-        substep=min(step, period),
+        speed_limit=limit,
+        period=period,
+        duration=run_for,
         guard=guard,
-        virtual_time=True,
         model_points=guarding.model_points,
+        substep=step,
     )
-    loop.controller.reset(v0)
-    if guard is not None:
-        guard.reset(v0)
+    return finish(
+        scene,
+        chosen,
+        ran,
+        backend,
+        params=params,
+        stop_at_goal=stop_at_goal,
+        details={
+            "robot": robot,
+            "perception": "oracle" if obstacles is None else "source",
+            "control_period": period,
+            "substep": ran.substep,
+            "limit": limit,
+            "requested": requested,
+            "guard": guard,
+        },
+    )
 
-    frames = TickFrames()
 
-    def frame(t: float, index: int) -> Any:
-        return frames.frame(backend.true_pose(), t, index)
+def finish(
+    scene: Scene,
+    profile: RobotProfile,
+    ran: Any,
+    backend: Any,
+    *,
+    params: ImpedanceParams,
+    stop_at_goal: bool,
+    details: dict[str, Any],
+) -> SimulationResult:
+    """A finished loop as a :class:`SimulationResult`: the trajectory of the executed
+    motion (the point mass's own path, else the true pose at each tick), cut at the goal,
+    and the one summary (:func:`wallguard.runs.summarise` and
+    :func:`wallguard.runs.run_details`)."""
+    from wallguard.runs import (
+        goal_reached,
+        run_details,
+        strict_json,
+        summarise,
+        trajectory_from_path,
+        trajectory_from_ticks,
+    )
 
-    ticks: list[Tick] = []
-    velocities: list[tuple[float, float]] = []
-
-    def on_tick(tick: Tick) -> None:
-        ticks.append(tick)
-        vx, vy, _ = backend.velocity()  # the velocity it arrived with
-        velocities.append((vx, vy))
-
-    report = run_virtual(loop, frame, period, run_for, on_tick=on_tick)
-    if robot == "pointmass":
+    r = scene.robot
+    if backend.kind == "pointmass":
         # rows at the scene's dt from the point mass's own path (sub-step exact)
-        trajectory = trajectory_from_path(scene, backend.path(), start, v0, ticks)
+        trajectory = trajectory_from_path(
+            scene,
+            profile,
+            backend.robot.path(),
+            (r.x, r.y, r.theta),
+            backend.start_velocity,
+            ran.ticks,
+        )
     else:
-        trajectory = trajectory_from_ticks(scene, ticks, np.asarray(velocities).reshape(-1, 2))
+        trajectory = trajectory_from_ticks(scene, profile, ran.ticks, ran.velocities)
     reached, time_to_goal = goal_reached(scene, trajectory)
     if time_to_goal is not None and stop_at_goal:
         trajectory = trajectory[trajectory[:, 0] <= time_to_goal + 1e-9]
-    if needs_outline(chosen, scene) and len(trajectory):
-        # the footprint's own clearance (the rows' is the scene's circle otherwise)
-        from wallguard.runtime.guarding import footprint_clearances
-
-        trajectory[:, 9] = footprint_clearances(scene, chosen, trajectory[:, 1:4], trajectory[:, 0])
-    summary = summarise(trajectory, scene, reached, time_to_goal)
-    summary.update(
-        run_details(
-            scene,
-            ticks,
-            robot=robot,
-            perception="oracle" if obstacles is None else "source",
-            control_period=period,
-            substep=loop.controller.substep,
-            limit=limit,
-            requested=requested,
-            end=report.reason,
-            guard=guard,
-            profile=chosen.name,
-        )
-    )
+        ticks = [t for t in ran.ticks if t.t <= time_to_goal + 1e-9]
+    else:
+        ticks = ran.ticks
+    summary = summarise(trajectory, scene, reached, time_to_goal, ticks)
+    summary.update(run_details(ran.ticks, end=ran.report.reason, profile=profile.name, **details))
     return SimulationResult(
-        trajectory=trajectory, summary=strict_json(summary), params=params, ticks=ticks
+        trajectory=trajectory, summary=strict_json(summary), params=params, ticks=ran.ticks
     )
-
-
-def trajectory_from_ticks(scene: Scene, ticks: list[Tick], velocities: FloatArray) -> FloatArray:
-    """(T, 10) rows of :data:`TRAJECTORY_COLUMNS` from a run's ticks: the true pose at
-    each tick, the robot's velocity then ((T, 2) m/s, ``velocities``), the tick's F_o,
-    and the footprint's clearance (NaN without obstacles)."""
-    from wallguard.runtime.perceivers import SceneGeometry
-
-    n = len(ticks)
-    rows = np.zeros((n, len(TRAJECTORY_COLUMNS)))
-    if n == 0:
-        return rows
-    poses = np.array([t.true_pose if t.true_pose is not None else t.pose for t in ticks])
-    rows[:, 0] = [round(t.t, 9) for t in ticks]
-    rows[:, 1:4] = poses
-    rows[:, 4:6] = velocities
-    rows[:, 6] = np.hypot(velocities[:, 0], velocities[:, 1])
-    rows[:, 7:9] = np.array([t.force for t in ticks]).reshape(n, 2)
-    geometry = SceneGeometry(scene)
-    if geometry.count:
-        rows[:, 9] = geometry.clearances(poses[:, :2], rows[:, 0]).min(axis=1)
-    else:
-        rows[:, 9] = np.nan
-    return rows
-
-
-def trajectory_from_path(
-    scene: Scene,
-    path: FloatArray,
-    start: tuple[float, float, float],
-    v0: FloatArray,
-    ticks: list[Tick],
-) -> FloatArray:
-    """(T, 10) rows of :data:`TRAJECTORY_COLUMNS` every ``scene.dt`` seconds from a
-    point mass's path ((N, 6) rows t, x, y, theta, vx, vy at each sub-step's end, see
-    ``PointMassRobot.path``): position interpolated (exact: it moves straight within a
-    sub-step), the velocity of the sub-step that ends there, the F_o of the tick that
-    commanded it, and the footprint's clearance."""
-    from wallguard.runtime.perceivers import SceneGeometry
-
-    first = np.array([[0.0, start[0], start[1], start[2], v0[0], v0[1]]])
-    path = np.concatenate([first, path]) if len(path) else first
-    end = float(path[-1, 0])
-    times = np.round(np.arange(0.0, end + 1e-9, scene.dt), 9)
-    times = times[times <= end + 1e-9]
-    rows = np.zeros((len(times), len(TRAJECTORY_COLUMNS)))
-    rows[:, 0] = times
-    rows[:, 1] = np.interp(times, path[:, 0], path[:, 1])
-    rows[:, 2] = np.interp(times, path[:, 0], path[:, 2])
-    segment = np.minimum(np.searchsorted(path[:, 0], times - 1e-9), len(path) - 1)
-    rows[:, 3] = path[segment, 3]
-    rows[:, 4:6] = path[segment, 4:6]
-    rows[:, 6] = np.hypot(rows[:, 4], rows[:, 5])
-    if ticks:
-        tick_times = np.array([t.t for t in ticks])
-        forces = np.array([t.force for t in ticks]).reshape(-1, 2)
-        which = np.clip(np.searchsorted(tick_times, times - 1e-9) - 1, 0, len(ticks) - 1)
-        rows[:, 7:9] = forces[which]
-        rows[0, 7:9] = 0.0
-    geometry = SceneGeometry(scene)
-    if geometry.count:
-        rows[:, 9] = geometry.clearances(rows[:, 1:3], times).min(axis=1)
-    else:
-        rows[:, 9] = np.nan
-    return rows
-
-
-def goal_reached(scene: Scene, trajectory: FloatArray) -> tuple[bool, float | None]:
-    """Whether the goal was reached (within ``goal_tolerance``) and when, seconds."""
-    r = scene.robot
-    if r.mode != "goal" or r.goal is None or len(trajectory) == 0:
-        return False, None
-    gap = np.hypot(trajectory[:, 1] - r.goal[0], trajectory[:, 2] - r.goal[1])
-    hits = np.nonzero(gap <= r.goal_tolerance)[0]
-    if hits.size == 0:
-        return False, None
-    return True, float(trajectory[hits[0], 0])
-
-
-def run_details(
-    scene: Scene,
-    ticks: list[Tick],
-    *,
-    robot: str,
-    perception: str,
-    control_period: float,
-    substep: float,
-    limit: float,
-    requested: FloatArray,
-    end: str,
-    guard: Any = None,
-    profile: str | None = None,
-) -> dict[str, Any]:
-    """The run's own figures beside :func:`summarise`'s (docs/simulation.md): what ran,
-    how it ended, whether the operator's speed was clipped, what the guard did, and the
-    safety figures of issue 10 (:func:`avoidance.safety.safety_summary` of the operator's
-    command and the commanded velocity per tick)."""
-    asked = float(np.hypot(*requested))
-    out: dict[str, Any] = {
-        "robot": robot,
-        "perception": perception,
-        "frames": len(ticks),
-        "end": end,
-        "control_period_s": control_period,
-        "model_substep_s": substep,
-        "speed_limit_mps": limit,
-        "nominal_speed_mps": asked,
-        "nominal_clipped": bool(asked > limit or any(t.nominal_clipped for t in ticks)),
-        "final_speed_mps": ticks[-1].speed if ticks else 0.0,
-    }
-    out["guard"] = guard_summary(ticks) if guard is not None else None
-    out["profile"] = profile
-    out.update(tick_safety_summary(ticks))
-    return out
-
-
-def tick_safety_summary(ticks: list[Tick]) -> dict[str, Any]:
-    """comfort_max_accel_mps2, comfort_max_jerk_mps3 (peaks outside emergencies),
-    rms_jerk_mps3, emergency_events, emergency_time_s, unintended_motion_m and
-    intervention of a run, from each tick's command (``nominal``), commanded velocity
-    and emergency flag (:func:`avoidance.safety.safety_summary`); ticks with a repeated
-    time are left out."""
-    from avoidance.safety import safety_summary
-
-    rows = [t for k, t in enumerate(ticks) if k == 0 or t.t > ticks[k - 1].t]
-    t = np.array([tick.t for tick in rows], dtype=np.float64)
-    operator = np.array([tick.nominal for tick in rows], dtype=np.float64).reshape(-1, 2)
-    output = np.array([tick.velocity for tick in rows], dtype=np.float64).reshape(-1, 2)
-    emergency = np.array([tick.emergency for tick in rows], dtype=bool)
-    return dict(safety_summary(t, operator, output, emergency))
-
-
-def guard_summary(ticks: list[Tick]) -> dict[str, Any]:
-    """What the velocity guard did over a run: how often it changed the model's velocity
-    (intervention), how often it braked harder than comfort (emergency), by how much it
-    slowed the robot, and the rules that bound."""
-    n = max(len(ticks), 1)
-    limited = [t for t in ticks if t.limited]
-    reasons: dict[str, int] = {}
-    for t in ticks:
-        reasons[t.guard_reason] = reasons.get(t.guard_reason, 0) + 1
-    cut = [
-        float(np.hypot(*t.model_velocity)) - t.speed for t in ticks if t.model_velocity is not None
-    ]
-    return {
-        "intervention_fraction": len(limited) / n,
-        "emergency_frames": sum(1 for t in ticks if t.emergency),
-        "max_speed_cut_mps": max(cut, default=0.0),
-        "reasons": reasons,
-    }
-
-
-def strict_json(value: Any) -> Any:
-    """``value`` with every non-finite float replaced by None (strict JSON: no NaN or
-    Infinity), recursively through dicts, lists and tuples."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: strict_json(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [strict_json(v) for v in value]
-    return value
-
-
-def summarise(
-    trajectory: FloatArray, scene: Scene, reached: bool, time_to_goal: float | None
-) -> dict[str, Any]:
-    """The run's motion metrics (docs/simulation.md); clearances are None (JSON null)
-    without obstacles."""
-    t = trajectory[:, 0]
-    xy = trajectory[:, 1:3]
-    v = trajectory[:, 4:6]
-    speed = trajectory[:, 6]
-    clearance = trajectory[:, 9]
-    finite = clearance[np.isfinite(clearance)]
-    min_clearance: float | None = float(finite.min()) if finite.size else None
-    moving = np.nonzero(speed >= REST_SPEED)[0]
-    # at rest from some time on, until the end, and not because the goal was reached
-    if moving.size == 0:
-        stop_index: int | None = 0
-    elif moving[-1] < len(t) - 1:
-        stop_index = int(moving[-1]) + 1
-    else:
-        stop_index = None
-    stopped = stop_index is not None and not reached and (t[-1] - t[stop_index] >= 1.0)
-    dt = np.diff(t)
-    accel = np.diff(v, axis=0) / dt[:, None] if len(t) > 1 else np.zeros((0, 2))
-    jerk = np.diff(accel, axis=0) / dt[1:, None] if len(t) > 2 else np.zeros((0, 2))
-    return {
-        "scene": scene.name,
-        "reached_goal": bool(reached),
-        "collided": bool(min_clearance is not None and min_clearance < 0.0),
-        "min_clearance_m": min_clearance,
-        "final_clearance_m": float(clearance[-1]) if np.isfinite(clearance[-1]) else None,
-        "time_s": float(t[-1]),
-        "time_to_goal_s": time_to_goal,
-        "stopped": bool(stopped),
-        "stop_time_s": float(t[stop_index]) if stopped and stop_index is not None else None,
-        "path_length_m": float(np.hypot(*np.diff(xy, axis=0).T).sum()) if len(t) > 1 else 0.0,
-        "max_speed_mps": float(speed.max()),
-        "max_accel_mps2": float(np.hypot(*accel.T).max()) if len(accel) else 0.0,
-        "max_jerk_mps3": float(np.hypot(*jerk.T).max()) if len(jerk) else 0.0,
-    }
 
 
 #: Figures set side by side when a perceived run is compared with the exact one.
@@ -574,14 +385,26 @@ def write_outputs(result: SimulationResult, out_dir: Path) -> dict[str, Path]:
     return paths
 
 
-def read_trajectory(path: Path) -> FloatArray:
-    """Read a ``trajectory.csv`` back as (T, 10) float64."""
-    with path.open(encoding="utf-8") as handle:
-        reader = csv.reader(handle)
-        header = next(reader)
-        if tuple(header) != TRAJECTORY_COLUMNS:
-            message = (
-                f"{path}: expected columns {','.join(TRAJECTORY_COLUMNS)}, got {','.join(header)}"
-            )
-            raise ValueError(message)
-        return np.array([[float(v) for v in row] for row in reader], dtype=np.float64)
+__all__ = [
+    "CREATE2_MAX_WHEEL_SPEED",
+    "INTEGRATION_STEP",
+    "ORACLE_CONTROL_PERIOD",
+    "REST_SPEED",
+    "TRAJECTORY_COLUMNS",
+    "ObstacleSource",
+    "RobotKind",
+    "SimulationResult",
+    "SourcePerceiver",
+    "compare_runs",
+    "diffdrive_speed_limit",
+    "finish",
+    "goal_reached",
+    "guard_summary",
+    "nominal_velocity",
+    "read_trajectory",
+    "simulate",
+    "speed_limit",
+    "strict_json",
+    "summarise",
+    "write_outputs",
+]

@@ -204,7 +204,8 @@ def test_sim_never_touches_anything_in_the_shipped_scenes(name, profile):
     s = _run(scene, profile).summary
     assert not s["collided"], s
     assert s["min_clearance_m"] is not None and s["min_clearance_m"] > 0.0, s
-    assert s["unintended_motion_m"] == 0.0
+    # from the executed positions: rounding of the sub-step sums leaves attometres
+    assert s["unintended_motion_m"] < 1e-9
 
 
 PAPER_LAYOUTS = {
@@ -257,20 +258,23 @@ def test_the_wheelchairs_clearance_is_measured_from_its_rectangle():
 
 
 def test_the_running_safety_figures_equal_the_summary_of_every_tick():
-    # a live run keeps bounded memory: its figures come from RunningSafetyFigures
-    from wallguard.runtime.guarding import RunningSafetyFigures
-    from wallguard.sim import tick_safety_summary
+    # a live run keeps bounded memory: its figures come from RunningMotionFigures, fed the
+    # ticks; a list of ticks' from their rows (wallguard.runs.motion_figures)
+    from wallguard.figures import RunningMotionFigures
+    from wallguard.runs import motion_figures, trajectory_from_ticks
 
     # the chair starts close to a box in the cluttered room: it brakes as an emergency first
     scene = load_scene("cluttered_room")
     params = resolve_params(scene.params)
-    ticks = simulate(
+    result = simulate(
         scene, params, profile="wheelchair", duration=4.0, control_period=WHEELCHAIR_PERIOD
-    ).ticks
-    running = RunningSafetyFigures()
-    for tick in ticks:
+    )
+    running = RunningMotionFigures()
+    for tick in result.ticks:
         running(tick)
-    expected = tick_safety_summary(ticks)
+    velocities = np.array([t.velocity for t in result.ticks]).reshape(-1, 2)
+    rows = trajectory_from_ticks(scene, load_profile("wheelchair"), result.ticks, velocities)
+    expected = motion_figures(rows, result.ticks)
     got = running.figures()
     assert set(got) == set(expected)
     for key, value in expected.items():

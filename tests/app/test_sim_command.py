@@ -48,7 +48,21 @@ def test_sim_writes_trajectory_summary_and_resolved_params(tmp_path):
     assert (
         tuple(header)
         == TRAJECTORY_COLUMNS
-        == ("t", "x", "y", "theta", "vx", "vy", "speed", "fx", "fy", "clearance")
+        == (
+            "t",
+            "x",
+            "y",
+            "theta",
+            "vx",
+            "vy",
+            "speed",
+            "fx",
+            "fy",
+            "clearance",
+            "cmd_vx",
+            "cmd_vy",
+            "emergency",
+        )
     )
     trajectory = read_trajectory(out / "trajectory.csv")
     assert trajectory[0, 0] == 0.0 and abs(trajectory[1, 0] - 0.05) < 1e-9

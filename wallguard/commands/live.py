@@ -365,18 +365,23 @@ class PortLossInjection:
 class LiveSummary:
     """Running aggregates of a live run: a bounded amount of memory however long it runs.
 
-    Call it with every tick. :meth:`figures` gives the motion figures of the one summary
-    schema (``wallguard.sim.summarise``, docs/simulation.md: goal, contact, clearance,
-    stop, path length, peak speed, acceleration and jerk, from the true poses and the
-    commanded velocities) as ``wallguard.runtime.session.closed_loop_summary`` computes
-    them from a list of every tick, plus the frame count, the final speed and wheel
-    speeds, and what the velocity guard did.
+    Call it with every tick. :meth:`figures` gives the figures of the one summary schema
+    (:func:`wallguard.runs.summarise`, docs/outputs.md: goal, contact, clearance, stop,
+    path length, peak speed, acceleration and jerk, and the safety figures of the executed
+    motion, :class:`wallguard.figures.RunningMotionFigures`) as
+    :func:`wallguard.runtime.session.closed_loop_summary` computes them from a list of
+    every tick, plus the frame count, the final speed and wheel speeds, and what the
+    velocity guard did. The clearance is the profile's footprint's
+    (:func:`wallguard.runs.clearances`), computed for :data:`CLEARANCE_BATCH` ticks at a
+    time.
     """
 
-    #: below this speed (m/s) the robot counts as at rest (``wallguard.sim.REST_SPEED``)
+    #: below this speed (m/s) the robot counts as at rest (``wallguard.runs.REST_SPEED``)
     REST_SPEED = 0.01
+    #: ticks whose footprint clearances are computed together (one scene set-up each)
+    CLEARANCE_BATCH = 32
 
-    def __init__(self, scene: Any = None) -> None:
+    def __init__(self, scene: Any = None, profile: Any = None) -> None:
         self.scene = scene
         self.frames = 0
         self.last_speed = 0.0
@@ -399,16 +404,33 @@ class LiveSummary:
         self._last_v: tuple[float, float] | None = None
         self._last_accel: tuple[float, float] | None = None
         self._rest_since: float | None = None
-        self._geometry: Any = None
-        from wallguard.runtime.guarding import RunningSafetyFigures
+        self._pending: list[tuple[float, float, float, float]] = []  # t, x, y, theta
+        self.profile: Any = None
+        from wallguard.figures import RunningMotionFigures
 
-        # the safety figures of every run's summary (comfort, emergencies, intervention)
-        self.safety = RunningSafetyFigures()
+        # the safety figures of every run's summary, from the motion it made
+        self.safety = RunningMotionFigures()
         if scene is not None:
-            from wallguard.runtime.perceivers import SceneGeometry
+            from wallguard.runtime.guarding import resolve_profile
 
-            geometry = SceneGeometry(scene)
-            self._geometry = geometry if geometry.count else None
+            self.profile = resolve_profile(profile, scene)
+
+    def _flush(self) -> None:
+        """The clearances of the ticks waiting for theirs."""
+        if not self._pending or self.scene is None:
+            self._pending.clear()
+            return
+        import numpy as np
+
+        from wallguard.runs import clearances
+
+        rows = np.array(self._pending, dtype=np.float64)
+        self._pending.clear()
+        c = clearances(self.scene, self.profile, rows[:, 1:4], rows[:, 0])
+        finite = c[np.isfinite(c)]
+        if finite.size:
+            self.min_clearance = min(self.min_clearance, float(finite.min()))
+        self.last_clearance = float(c[-1]) if math.isfinite(c[-1]) else None
 
     def __call__(self, tick: Any) -> None:
         import numpy as np
@@ -462,15 +484,13 @@ class LiveSummary:
             and math.hypot(pose[0] - robot.goal[0], pose[1] - robot.goal[1]) <= robot.goal_tolerance
         ):
             self.time_to_goal = t
-        if self._geometry is not None:
-            xy = np.array([[pose[0], pose[1]]], dtype=np.float64)
-            c = float(self._geometry.clearances(xy, np.array([t])).min(axis=1)[0])
-            if math.isfinite(c):
-                self.min_clearance = min(self.min_clearance, c)
-            self.last_clearance = c if math.isfinite(c) else None
+        self._pending.append((t, float(pose[0]), float(pose[1]), float(pose[2])))
+        if len(self._pending) >= self.CLEARANCE_BATCH:
+            self._flush()
 
     def figures(self, end: str) -> dict[str, Any]:
         """The summary's figures (strict JSON: None, never NaN or Infinity)."""
+        self._flush()
         reached = self.time_to_goal is not None
         stop = self._rest_since  # at rest from then on (None: moving at the end)
         stopped = stop is not None and not reached and self.last_t - stop >= 1.0
@@ -611,7 +631,7 @@ def run(args: argparse.Namespace) -> int:
     inputs = load_inputs(args)
     options = session_options(args, inputs)
     duration = run_duration(args, inputs.scene)
-    running = LiveSummary(inputs.scene)
+    running = LiveSummary(inputs.scene, options.profile)
     injection = PortLossInjection(args.lose_port_at, args.lose_port_for)
     report = None
     signal_stop: StopSignal | None = None
@@ -688,7 +708,8 @@ def run(args: argparse.Namespace) -> int:
     if outputs is not None and running.frames and signal_stop is None:
         from wallguard.outputs import summarise_files
 
-        outputs.finish({**summary, **summarise_files(outputs.partial, len(inputs.params.layers))})
+        # the files' figures are the commanded ones; the run's own (from its motion) win
+        outputs.finish({**summarise_files(outputs.partial, len(inputs.params.layers)), **summary})
     print(json.dumps(summary, indent=2, default=str))
     status, warnings = exit_status(summary, signal_stop)
     closing = [f"wallguard live: while closing: {p}" for p in problems]

@@ -213,10 +213,16 @@ class Session:
         if options.perception == "oracle" and self.scene is None:
             message = "--perception oracle needs --sensor synthetic:SCENE (the exact obstacles come from the scene)"
             raise SessionError(message)
+        from wallguard.runs import DEFAULT_WHEEL_BASE
+        from wallguard.runs import wheel_base as drive_wheel_base
         from wallguard.runtime.guarding import guarding_for, resolve_profile
 
         self.profile = resolve_profile(options.profile, self.scene)
-        wheel_base = self.scene.robot.wheel_base if self.scene is not None else 0.235
+        wheel_base = (
+            drive_wheel_base(self.scene, self.profile)
+            if self.scene is not None
+            else DEFAULT_WHEEL_BASE
+        )
         self.guarding = guarding_for(
             self.profile, speed_limit=options.loop.speed_limit, wheel_base=wheel_base
         )
@@ -254,21 +260,23 @@ class Session:
         return (0.0, 0.0, 0.0)
 
     def _robot(self) -> Any:
-        from robot.diffdrive import DiffDriveParams
-        from wallguard.runtime.robot_backends import SimRobot, create2_on_port, emulated_create2
+        from wallguard.runtime.robot_backends import create2_on_port, emulated_create2
 
         spec = self.robot_spec
         pose = self._start_pose()
         if spec.kind == "sim":
-            wheel_base = self.scene.robot.wheel_base if self.scene is not None else 0.235
-            tracker = self.guarding.tracker
-            # the Create 2's wheels (0.5 m/s); braking as the profile's tracker allows
-            drive = DiffDriveParams(
-                wheel_base=wheel_base,
-                max_wheel_speed=0.5,
-                max_wheel_accel=tracker.max_wheel_accel if tracker is not None else 1.0,
-            )
-            return SimRobot(pose, drive, start_time=self.clock.now())
+            # the one simulated robot (wallguard.runs.make_backend): a differential drive
+            # with the profile's drive limits, its wheels and braking the tracker's
+            from wallguard.runs import make_backend
+
+            return make_backend(
+                self.scene,
+                self.profile,
+                "diffdrive",
+                guarding=self.guarding,
+                speed_limit=self.guarding.speed_limit,
+                start_time=self.clock.now(),
+            ).robot
         if spec.kind == "emulator":
             robot, self.emulator = emulated_create2(self.scene, pose=pose)
             return robot
@@ -498,31 +506,34 @@ def closed_loop_summary(
     perception: str = "depth",
     control_period: float | None = None,
     speed_limit: float | None = None,
-    profile: str | None = None,
+    profile: Any = None,
     guard: Any = None,
 ) -> dict[str, Any]:
-    """The run's summary in the one schema of every simulated run (``wallguard.sim``,
-    docs/simulation.md) from its ticks: true poses, commanded velocities, forces."""
+    """The run's summary in the one schema of every run (:func:`wallguard.runs.summarise`,
+    docs/outputs.md) from its ticks: the true poses (the executed motion, with the
+    clearance of ``profile``'s footprint: a profile, a name or None for the scene's), the
+    commanded velocities, forces, commands and emergencies."""
     import numpy as np
 
-    from wallguard.sim import (
+    from wallguard.runs import (
         goal_reached,
-        nominal_velocity,
         run_details,
         strict_json,
         summarise,
         trajectory_from_ticks,
     )
+    from wallguard.runtime.guarding import resolve_profile
+    from wallguard.sim import nominal_velocity
 
     r = scene.robot
+    chosen = resolve_profile(profile, scene)
     start = np.array([r.x, r.y])
     details = run_details(
-        scene,
         ticks,
         robot="diffdrive",
         perception=perception,
         control_period=control_period if control_period is not None else scene.dt,
-        substep=0.0,
+        substep=None,
         limit=speed_limit if speed_limit is not None else r.max_speed,
         requested=nominal_velocity(scene, start),
         end=report.reason,
@@ -530,25 +541,13 @@ def closed_loop_summary(
         guard=guard
         if guard is not None or not any(t.guard_reason != "off" for t in ticks)
         else True,
-        profile=profile,
+        profile=chosen.name,
     )
-    if not ticks:
-        return strict_json(
-            {
-                "scene": scene.name,
-                "reached_goal": False,
-                "collided": False,
-                "min_clearance_m": None,
-                "time_to_goal_s": None,
-                **details,
-            }
-        )
     velocities = np.array([t.velocity for t in ticks], dtype=np.float64).reshape(-1, 2)
-    trajectory = trajectory_from_ticks(scene, ticks, velocities)
+    trajectory = trajectory_from_ticks(scene, chosen, ticks, velocities)
     reached, time_to_goal = goal_reached(scene, trajectory)
-    summary = summarise(trajectory, scene, reached, time_to_goal)
+    summary = summarise(trajectory, scene, reached, time_to_goal, ticks)
     summary.update(details)
-    summary.pop("model_substep_s")
     return strict_json(summary)  # type: ignore[no-any-return]
 
 
@@ -608,7 +607,7 @@ def simulate_perceived(
         perception=perception,
         control_period=1.0 / rate,
         speed_limit=limit,
-        profile=chosen.name,
+        profile=chosen,
         guard=guard,
     )
     return ClosedLoopResult(ticks, report, summary)
