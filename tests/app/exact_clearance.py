@@ -595,6 +595,41 @@ class Clearance:
         )
 
 
+@dataclass(frozen=True, slots=True)
+class Sampled:
+    """The footprint's clearance to each solid at every sample of a run.
+
+    Attributes:
+        times: (S,) s.
+        poses: (S, 3) the rotation centre's x m, y m, theta rad.
+        solids: the scene's solids (obstacles, then drop-offs).
+        gaps: (O, S) m, signed clearance to each solid at each sample.
+    """
+
+    times: FloatArray
+    poses: FloatArray
+    solids: list[Solid]
+    gaps: FloatArray
+
+
+def sample_clearances(
+    scene: Any,
+    trajectory: Trajectory,
+    outline: Outline,
+    *,
+    robot_height: float | None = None,
+    max_motion: float = MAX_MOTION,
+) -> Sampled:
+    """Every solid's clearance along the run, sampled at <= ``max_motion`` of motion.
+    ``robot_height``: the slab a mesh is cut to, m (default the scene's ``robot.height``)."""
+    height = scene.robot.height if robot_height is None else robot_height
+    solids = scene_solids(scene, height)
+    fastest = max((float(np.hypot(*s.velocity)) for s in solids), default=0.0)
+    times, poses = sample_poses(trajectory, outline, fastest, max_motion)
+    gaps = np.array([solid_clearance(outline, poses, times, s) for s in solids])
+    return Sampled(times, poses, solids, gaps.reshape(len(solids), len(times)))
+
+
 def exact_clearance(
     scene: Any,
     trajectory: Trajectory,
@@ -607,20 +642,83 @@ def exact_clearance(
     obstacle and drop-off of ``scene`` (an ``interfaces.scene.Scene``), each where it is
     at the sample's time. ``robot_height``: the slab a mesh is cut to, m (default the
     scene's ``robot.height``)."""
-    height = scene.robot.height if robot_height is None else robot_height
-    solids = scene_solids(scene, height)
-    fastest = max((float(np.hypot(*s.velocity)) for s in solids), default=0.0)
-    times, poses = sample_poses(trajectory, outline, fastest, max_motion)
-    best = Clearance(math.inf, math.nan, "", (math.nan,) * 3, {}, len(times))
-    if len(times) == 0:
-        return best
+    run = sample_clearances(
+        scene, trajectory, outline, robot_height=robot_height, max_motion=max_motion
+    )
+    if run.gaps.size == 0:
+        return Clearance(math.inf, math.nan, "", (math.nan,) * 3, {}, len(run.times))
     per: dict[str, tuple[float, float]] = {}
-    low, when, which, at = math.inf, math.nan, "", 0
-    for solid in solids:
-        gaps = solid_clearance(outline, poses, times, solid)
+    for solid, gaps in zip(run.solids, run.gaps):
         k = int(np.argmin(gaps))
-        per[solid.label] = (float(gaps[k]), float(times[k]))
-        if gaps[k] < low:
-            low, when, which, at = float(gaps[k]), float(times[k]), solid.label, k
-    pose = (float(poses[at, 0]), float(poses[at, 1]), float(poses[at, 2]))
-    return Clearance(low, when, which, pose, per, len(times))
+        per[solid.label] = (float(gaps[k]), float(run.times[k]))
+    which, at = np.unravel_index(int(np.argmin(run.gaps)), run.gaps.shape)
+    pose = tuple(float(v) for v in run.poses[at])
+    return Clearance(
+        float(run.gaps[which, at]),
+        float(run.times[at]),
+        run.solids[which].label,
+        (pose[0], pose[1], pose[2]),
+        per,
+        len(run.times),
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class Contact:
+    """One contact of the footprint with one solid (clearance <= 0 from ``start`` to ``end``).
+
+    Attributes:
+        obstacle: the solid's label.
+        start, end: s.
+        depth: the lowest clearance during it, m (<= 0).
+        robot_speed: the rotation centre's speed just before the onset, m/s.
+        robot_moved_in: whether the robot's own motion closed the gap at the onset (the
+            clearance at the onset is lower than with the robot left at its previous
+            sample's pose): False for an obstacle that walks into a robot at rest or
+            moving away; True for a contact present from the first sample.
+    """
+
+    obstacle: str
+    start: float
+    end: float
+    depth: float
+    robot_speed: float
+    robot_moved_in: bool
+
+    def __str__(self) -> str:
+        who = "the robot moved in" if self.robot_moved_in else "the obstacle moved in"
+        return (
+            f"contact with {self.obstacle} from t = {self.start:.3f} to {self.end:.3f} s, "
+            f"depth {self.depth:+.4f} m, robot at {self.robot_speed:.3f} m/s ({who})"
+        )
+
+
+def contacts(run: Sampled, outline: Outline) -> list[Contact]:
+    """Every contact of a sampled run, in time order."""
+    found: list[Contact] = []
+    for solid, gaps in zip(run.solids, run.gaps):
+        touching = gaps <= 0.0
+        if not touching.any():
+            continue
+        edges = np.diff(touching.astype(np.int8), prepend=0, append=0)
+        for begin, stop in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]):
+            moved_in, speed = True, math.nan
+            if begin > 0:
+                before = run.poses[begin - 1 : begin]
+                at = run.times[begin : begin + 1]
+                held = float(solid_clearance(outline, before, at, solid)[0])
+                moved_in = bool(gaps[begin] < held - 1e-12)
+                step = run.times[begin] - run.times[begin - 1]
+                shift = np.hypot(*(run.poses[begin, :2] - run.poses[begin - 1, :2]))
+                speed = float(shift / step) if step > 0 else 0.0
+            found.append(
+                Contact(
+                    obstacle=solid.label,
+                    start=float(run.times[begin]),
+                    end=float(run.times[stop - 1]),
+                    depth=float(gaps[begin:stop].min()),
+                    robot_speed=speed,
+                    robot_moved_in=moved_in,
+                )
+            )
+    return sorted(found, key=lambda c: c.start)
