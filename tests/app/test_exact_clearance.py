@@ -261,3 +261,51 @@ def test_trajectory_files_are_read_by_their_header(tmp_path: Path) -> None:
     garbled.write_text("t,x,y,theta\n0,0,zero,0\n")
     with pytest.raises(CheckError, match="line 2"):
         read_trajectory(garbled)
+
+
+def test_contacts_say_who_moved_in() -> None:
+    from .exact_clearance import contacts, sample_clearances
+
+    # a walker at 2 m/s into the Create 2 at rest: the walker's contact
+    walker = scene_of(CircleObstacle(center=(-2.0, 0.0), radius=0.2, velocity=(2.0, 0.0)))
+    still = poses(*[(t, 0.0, 0.0, 0.0) for t in np.arange(0.0, 2.01, 0.1)])
+    (hit,) = contacts(sample_clearances(walker, still, CREATE2), CREATE2)
+    assert not hit.robot_moved_in and hit.robot_speed == 0.0
+    assert hit.start == pytest.approx((2.0 - 0.37) / 2.0, abs=0.003)
+    assert hit.depth < -0.3
+    # the robot driving into a post: the robot's
+    post = scene_of(CircleObstacle(center=(1.0, 0.0), radius=0.1))
+    drive = poses((0.0, 0.0, 0.0, 0.0), (1.0, 1.0, 0.0, 0.0))
+    (own,) = contacts(sample_clearances(post, drive, CREATE2), CREATE2)
+    assert own.robot_moved_in and own.robot_speed == pytest.approx(1.0)
+    assert own.start == pytest.approx(0.73, abs=0.006)
+
+
+def test_the_run_figures_from_poses() -> None:
+    from .trajectory_checks import max_deceleration, max_displacement, seen_space
+
+    # braking at 2.0 m/s^2 from 1 m/s along a line, rows every 10 ms: 2.0 to rounding
+    t = np.arange(0.0, 0.5 + 1e-9, 0.01)
+    x = t - t**2  # v = 1 - 2t
+    run = Trajectory(("t", "x", "y", "theta"), np.column_stack([t, x, 0 * t, 0 * t]))
+    assert max_deceleration(run).value == pytest.approx(2.0, abs=1e-9)
+    assert max_displacement(run) == pytest.approx(0.25)
+    # a cut from 1 m/s to 0 within one 20 ms row: 20 m/s^2 over the 50 ms window
+    cut = np.where(t < 0.2, t, 0.2)
+    run = Trajectory(("t", "x", "y", "theta"), np.column_stack([t, cut, 0 * t, 0 * t]))
+    assert max_deceleration(run).value == pytest.approx(1.0 / 0.05, rel=1e-6)
+    # outputs: ahead (seen), 60 deg to the left (outside the +-43.5 deg camera, not the
+    # command), then braking along that same direction (allowed)
+    scene = Scene(robot=RobotSpec(speed=1.0, goal=(10.0, 0.0)))
+    side = (0.5 * math.cos(1.047), 0.5 * math.sin(1.047))
+    rows = np.array(
+        [
+            [0.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+            [0.1, 0.0, 0.0, 0.0, *side],
+            [0.2, 0.0, 0.0, 0.0, side[0] / 2, side[1] / 2],
+        ]
+    )
+    seen = seen_space(Trajectory(("t", "x", "y", "theta", "cmd_vx", "cmd_vy"), rows), scene, 87.0)
+    assert seen.checked == 3
+    assert [v[0] for v in seen.violations] == [0.1]
+    assert seen.violations[0][1] == pytest.approx(1.047)
