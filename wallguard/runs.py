@@ -276,12 +276,17 @@ def _in_force(tick_times: FloatArray, times: FloatArray) -> npt.NDArray[np.intp]
 
 
 def trajectory_from_ticks(
-    scene: Scene, profile: RobotProfile, ticks: list[Tick], velocities: FloatArray
+    scene: Scene,
+    profile: RobotProfile,
+    ticks: list[Tick],
+    velocities: FloatArray,
+    *,
+    clearance: FloatArray | None = None,
 ) -> FloatArray:
     """(T, 13) rows of :data:`TRAJECTORY_COLUMNS` from a run's ticks: the true pose at each
     tick (the odometry pose where the truth is unknown), the robot's velocity then ((T, 2)
     m/s, ``velocities``), the tick's F_o, command and emergency flag, and the footprint's
-    clearance."""
+    clearance (``clearance``, (T,) m, when the caller computed it already)."""
     n = len(ticks)
     rows = np.zeros((n, len(TRAJECTORY_COLUMNS)))
     if n == 0:
@@ -293,7 +298,10 @@ def trajectory_from_ticks(
     rows[:, 4:6] = velocities
     rows[:, 6] = np.hypot(velocities[:, 0], velocities[:, 1])
     rows[:, 7:9] = np.array([t.force for t in ticks]).reshape(n, 2)
-    rows[:, 9] = clearances(scene, profile, poses, rows[:, 0])
+    if clearance is None:
+        rows[:, 9] = clearances(scene, profile, poses, rows[:, 0])
+    else:
+        rows[:, 9] = np.asarray(clearance, dtype=np.float64).reshape(n)
     rows[:, 10:12] = np.array([t.nominal for t in ticks]).reshape(n, 2)
     rows[:, 12] = [float(t.emergency) for t in ticks]
     return rows

@@ -1,10 +1,12 @@
 """The metrics of one run, and their aggregates with 95 % confidence intervals.
 
-A run's trajectory has the columns :data:`TRAJECTORY_COLUMNS` (SI units, world frame):
-the robot's pose and velocity, the operator's command beside it, the signed clearance of
-the footprint to the nearest obstacle, and whether the controller was in an emergency
-(a stop it could not make within its comfort limits; the zones' stop; the model's
-innermost wall) in that control period.
+A run's trajectory is the one format of every run (:data:`wallguard.runs.TRAJECTORY_COLUMNS`,
+SI units, world frame): the robot's executed pose and the back-end's velocity, F_o, the
+signed clearance of the profile's own footprint to the nearest obstacle, the operator's
+command, and whether the controller was in an emergency (a stop it could not make within
+its comfort limits; the zones' stop) in that control period. Every figure of the motion
+comes from the executed poses and their differences at the control period (period k:
+from row k to row k+1, under row k's command), not from what the controller commanded.
 
 Definitions (one row per scenario x controller x operator x seed):
 
@@ -16,12 +18,16 @@ Definitions (one row per scenario x controller x operator x seed):
   = the planned shortest path's length / the robot's speed limit (at most 0.5).
 * ``time_close_s``: time with clearance below 0.2 m (CrowdNav's "in danger").
 * comfort: ``peak_accel_mps2`` and ``peak_jerk_mps3`` outside emergencies (0.5 s either
-  side of an emergency period is left out), ``rms_jerk_mps3`` and ``jerk_integral``
-  (the integral of squared jerk, m^2/s^5) over the whole run.
+  side of an emergency period is left out), ``jerk_integral`` (the integral of squared
+  jerk, m^2/s^5) over the whole run; ``comfort_max_accel_mps2``,
+  ``comfort_max_jerk_mps3``, ``rms_jerk_mps3``, ``emergency_time_s`` and
+  ``unintended_motion_m`` as every run's summary has them
+  (:func:`avoidance.safety.metrics.motion_summary`: a difference is in an emergency when
+  a period it uses after the first was an emergency's).
 * ``intervention``: how much of the operator's intent the controller changed,
-  integral |v - v_cmd| dt / integral |v_cmd| dt.
+  integral |u - v_cmd| dt / integral |v_cmd| dt with u the executed velocity.
 * ``unintended_motion_m``: distance the robot travelled that the operator did not ask
-  for: while the command was zero (except while slowing down), plus motion against the
+  for: with no command (except while slowing down), plus the displacement against the
   command's direction.
 * ``emergency_events``: rising edges of the emergency column.
 """
@@ -36,24 +42,12 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from wallguard.runs import REST_SPEED, TRAJECTORY_COLUMNS
+
 FloatArray = npt.NDArray[np.float64]
 
-TRAJECTORY_COLUMNS = (
-    "t",
-    "x",
-    "y",
-    "theta",
-    "vx",
-    "vy",
-    "cmd_vx",
-    "cmd_vy",
-    "clearance",
-    "emergency",
-)
 #: Clearance under which a robot counts as "in danger", metres (CrowdNav).
 DANGER_DISTANCE = 0.2
-#: Speed under which the robot, or a command, counts as at rest, m/s.
-REST_SPEED = 0.01
 #: Time either side of an emergency left out of the comfort peaks, seconds.
 EMERGENCY_GUARD = 0.5
 
@@ -71,6 +65,9 @@ MEAN_FIELDS = (
     "intervention",
     "unintended_motion_m",
     "emergency_events",
+    "comfort_max_accel_mps2",
+    "comfort_max_jerk_mps3",
+    "emergency_time_s",
 )
 
 
@@ -109,47 +106,47 @@ def run_metrics(
     """The metrics of one run (see the module docstring).
 
     Args:
-        trajectory: (T, 10) float64, :data:`TRAJECTORY_COLUMNS`.
+        trajectory: (T, 13) float64, :data:`wallguard.runs.TRAJECTORY_COLUMNS`.
         optimal_length: metres of the shortest free path (None: no free path).
         speed_limit: the robot's top speed, m/s (BARN's optimal time).
     """
+    from avoidance.safety.metrics import executed_velocities, motion_summary
+
     t = trajectory[:, 0]
     xy = trajectory[:, 1:3]
-    v = trajectory[:, 4:6]
-    cmd = trajectory[:, 6:8]
-    clearance = trajectory[:, 8]
-    emergency = trajectory[:, 9] > 0.5
+    cmd = trajectory[:, 10:12]
+    clearance = trajectory[:, 9]
+    emergency = trajectory[:, 12] > 0.5
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
     success = outcome.reached and not outcome.contact
     finite = clearance[np.isfinite(clearance)]
-    speed = np.hypot(v[:, 0], v[:, 1])
-    cmd_speed = np.hypot(cmd[:, 0], cmd[:, 1])
-    if len(t) > 2 and dt > 0:
-        accel = np.diff(v, axis=0) / dt  # (T-1, 2), between samples k and k+1
-        jerk = np.diff(accel, axis=0) / dt  # (T-2, 2)
+    # period k (row k to k+1) under row k's command: the executed velocity u_k
+    u = executed_velocities(t, xy)  # (T-1, 2)
+    speed = np.hypot(u[:, 0], u[:, 1])
+    cmd_speed = np.hypot(cmd[:-1, 0], cmd[:-1, 1]) if len(t) > 1 else np.zeros(0)
+    if len(u) > 2 and dt > 0:
+        accel = np.diff(u, axis=0) / dt  # (T-2, 2), between periods k and k+1
+        jerk = np.diff(accel, axis=0) / dt  # (T-3, 2)
     else:
         accel = np.zeros((0, 2))
         jerk = np.zeros((0, 2))
     accel_norm = np.hypot(accel[:, 0], accel[:, 1]) if len(accel) else np.zeros(0)
     jerk_norm = np.hypot(jerk[:, 0], jerk[:, 1]) if len(jerk) else np.zeros(0)
-    calm = _outside_emergencies(t, emergency)
+    calm = _outside_emergencies(t, emergency)[:-1] if len(t) > 1 else np.zeros(0, dtype=bool)
     calm_a = calm[1:] & calm[:-1] if len(calm) > 1 else np.zeros(0, dtype=bool)
     calm_j = calm_a[1:] & calm_a[:-1] if len(calm_a) > 1 else np.zeros(0, dtype=bool)
     moved = float(np.hypot(*np.diff(xy, axis=0).T).sum()) if len(t) > 1 else 0.0
-    # distance not asked for: commanded zero, or against the command's direction
-    idle = cmd_speed < REST_SPEED
-    along = np.einsum("ij,ij->i", v, np.where(idle[:, None], 0.0, cmd)) / np.where(
-        idle, 1.0, cmd_speed
-    )
-    # braking to a stop after the command fell to zero is asked for; holding speed is not
-    braking = np.concatenate([[False], speed[1:] < speed[:-1] - 1e-9])
-    drift = np.where(idle & ~braking, speed, 0.0)
-    unintended = float((np.where(idle, drift, np.maximum(0.0, -along)) * dt).sum())
-    asked = float((cmd_speed * dt).sum())
-    changed = float((np.hypot(*(v - cmd).T) * dt).sum())
+    periods = np.diff(t) if len(t) > 1 else np.zeros(0)
+    asked = float((cmd_speed * periods).sum())
+    changed = float((np.hypot(*(u - cmd[:-1]).T) * periods).sum()) if len(u) else 0.0
     optimal_time = (optimal_length / speed_limit) if optimal_length else 0.0
     rising = int(
         np.count_nonzero(emergency[1:] & ~emergency[:-1]) + (1 if emergency[:1].any() else 0)
+    )
+    keep = np.concatenate([[True], np.diff(t) > 0]) if len(t) else np.zeros(0, dtype=bool)
+    rows = trajectory[keep]
+    figures = motion_summary(
+        rows[:, 0], rows[:, 1:3], rows[:, 10:12], rows[:, 4:6], rows[:, 12] > 0.5
     )
     return {
         "success": bool(success),
@@ -157,7 +154,7 @@ def run_metrics(
         "collision_at_rest": bool(outcome.contact and outcome.at_rest),
         "timeout": bool(not outcome.reached and not outcome.contact),
         "contact_obstacle": outcome.obstacle,
-        "min_clearance_m": float(finite.min()) if finite.size else math.inf,
+        "min_clearance_m": float(finite.min()) if finite.size else None,
         "time_to_goal_s": outcome.time_to_goal if success else None,
         "time_s": float(t[-1]) if len(t) else 0.0,
         "path_length_m": moved,
@@ -167,11 +164,14 @@ def run_metrics(
         "max_speed_mps": float(speed.max()) if len(speed) else 0.0,
         "peak_accel_mps2": float(accel_norm[calm_a].max()) if calm_a.any() else 0.0,
         "peak_jerk_mps3": float(jerk_norm[calm_j].max()) if calm_j.any() else 0.0,
-        "rms_jerk_mps3": float(np.sqrt(np.mean(jerk_norm**2))) if len(jerk_norm) else 0.0,
+        "rms_jerk_mps3": figures["rms_jerk_mps3"],
         "jerk_integral": float((jerk_norm**2).sum() * dt),
         "intervention": changed / asked if asked > 0 else 0.0,
-        "unintended_motion_m": unintended,
+        "unintended_motion_m": figures["unintended_motion_m"],
         "emergency_events": rising,
+        "comfort_max_accel_mps2": figures["comfort_max_accel_mps2"],
+        "comfort_max_jerk_mps3": figures["comfort_max_jerk_mps3"],
+        "emergency_time_s": figures["emergency_time_s"],
     }
 
 

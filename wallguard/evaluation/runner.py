@@ -31,10 +31,10 @@ from typing import Any
 
 import numpy as np
 
-from wallguard.evaluation.metrics import TRAJECTORY_COLUMNS
 from wallguard.evaluation.simulate import ControllerSpec
 from wallguard.evaluation.suite import Scenario
 from wallguard.files import write_atomic
+from wallguard.runs import TRAJECTORY_COLUMNS
 
 #: The table's columns, in order: the run's identity, then its metrics.
 IDENTITY_COLUMNS = (
@@ -71,6 +71,9 @@ METRIC_COLUMNS = (
     "intervention",
     "unintended_motion_m",
     "emergency_events",
+    "comfort_max_accel_mps2",
+    "comfort_max_jerk_mps3",
+    "emergency_time_s",
 )
 COLUMNS = (*IDENTITY_COLUMNS, *METRIC_COLUMNS, "scene_file")
 
@@ -201,7 +204,7 @@ def run_task(task: Task, out_dir: str, skip_existing: bool = True) -> list[dict[
             "operator": operator,
             "profile": task.profile,
             "perception": task.perception,
-            "model": task.model,
+            "model": out.robot,
         }
         row.update({k: _jsonable(v) for k, v in out.metrics.items()})
         row["scene_file"] = s.scene_file
@@ -243,7 +246,8 @@ def finished_rows(path: Path, fingerprint: str) -> list[dict[str, Any]] | None:
 
 
 def read_trajectories(out_dir: str | Path, task: Task) -> dict[str, np.ndarray]:
-    """The task's trajectories: operator -> (T, 10) float64."""
+    """The task's trajectories: operator -> (T, 13) float64
+    (:data:`wallguard.runs.TRAJECTORY_COLUMNS`)."""
     _, traj_path = result_paths(out_dir, task)
     with np.load(traj_path) as data:
         return {k: data[k] for k in data.files if k != "columns"}

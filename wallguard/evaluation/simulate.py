@@ -18,38 +18,47 @@ live run do. Each control period (the scene's ``dt``):
 4. the back-end executes it (the paper's point mass, or a differential drive tracked
    with eqs. 11-13).
 
-The evaluation's robot is a disc of the scene's radius: the safety layer's profile keeps
-its limits and settings with that disc as its footprint, so that its clearances are the
-simulator's. A run ends at the goal, at the first contact (signed clearance < 0) or at
-the scene's duration. A scene whose goal is its start is a parked chair: it runs for the
-whole duration and succeeds if nothing touched it.
+The evaluation's robot is the suite's profile, built by the one assembler
+(:func:`wallguard.runs.make_backend`) for every controller alike: its own footprint (the
+wheelchair's 1.10 x 0.66 m rectangle), its drive (``profile.drive``: response time,
+acceleration and braking limits) and, for a footprint that is not a circle about the
+rotation centre, the differential drive that turns it (:func:`robot_model`; wheel base
+:func:`wallguard.runs.wheel_base`, 0.56 m for the chair). Clearances and contacts are the
+footprint's exact ones (:func:`wallguard.runs.clearances`). A run ends at the goal, at the
+first contact (signed clearance < 0, found within :data:`CONTACT_CHECK` seconds and cut
+there) or at the scene's duration. A scene whose goal is its start is a parked chair: it
+runs for the whole duration and succeeds if nothing touched it.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
 
 from avoidance import params_from_dict, resolve_params
-from avoidance.footprint import Footprint
-from avoidance.safety import SafetyDecision, SafetyRequest
+from avoidance.safety import RobotProfile, SafetyDecision, SafetyRequest
+from avoidance.safety.contract import MotionDecision, MotionRequest
 from interfaces.errors import ValidationError
 from interfaces.scene import Scene
-from wallguard.evaluation.metrics import REST_SPEED, Outcome, run_metrics
+from wallguard.evaluation.metrics import Outcome, run_metrics
 from wallguard.evaluation.operators import make_operator
 from wallguard.evaluation.planner import PlannedPath, plan_path
 from wallguard.evaluation.world import World
 from wallguard.evaluation.zones import CollisionMonitor, ZonesParams
+from wallguard.runs import RobotKind, holonomic_footprint, wheel_base
 from wallguard.runtime.guarding import Guarding, guarding_for, resolve_profile
 
 FloatArray = npt.NDArray[np.float64]
 Pose = tuple[float, float, float]
 Perception = Literal["oracle", "depth"]
-RobotModel = Literal["pointmass", "diffdrive"]
+RobotModel = RobotKind
+#: Seconds of run between two checks of the footprint's exact clearance (a contact ends
+#: the run at most this much later; its trajectory is cut at the contact).
+CONTACT_CHECK = 0.25
 
 #: Controllers every suite knows by name (a parameter file adds its own).
 BUILTIN_CONTROLLERS = ("none", "zones", "paper-exp1", "paper-exp2", "wallguard")
@@ -106,6 +115,10 @@ class PassThrough:
         command = np.asarray(request.operator_velocity, dtype=np.float64).copy()
         return SafetyDecision(velocity=command, reason="off")
 
+    def admit(self, request: MotionRequest) -> MotionDecision:
+        """A baseline has no motion check: the drive's command passes."""
+        return MotionDecision(command=np.asarray(request.command, dtype=np.float64).copy())
+
     def reset(self, velocity: npt.ArrayLike = (0.0, 0.0)) -> None:
         return None
 
@@ -134,6 +147,10 @@ class ZonesGuard:
         return SafetyDecision(
             velocity=velocity, emergency=stopped, limited=True, reason=self.monitor.action
         )
+
+    def admit(self, request: MotionRequest) -> MotionDecision:
+        """The collision monitor acts on the velocity (``step``): the drive's command passes."""
+        return MotionDecision(command=np.asarray(request.command, dtype=np.float64).copy())
 
     def reset(self, velocity: npt.ArrayLike = (0.0, 0.0)) -> None:
         self.monitor.reset(velocity)
@@ -167,14 +184,22 @@ def make_guard(
     return None
 
 
-def run_guarding(scene: Scene, profile: str, wheel_base: float | None = None) -> Guarding:
+def run_guarding(
+    scene: Scene, profile: str | RobotProfile, wheel_base: float | None = None
+) -> Guarding:
     """The ``wallguard`` controller's avoidance: the suite's profile (resolved as every
-    run resolves one, :func:`wallguard.runtime.guarding.resolve_profile`) with the scene's
-    disc as its footprint, built by :func:`wallguard.runtime.guarding.guarding_for` (the
-    command clipped to the profile's speed, the safety layer, the tracker's braking)."""
+    run resolves one, :func:`wallguard.runtime.guarding.resolve_profile`) with its own
+    footprint, built by :func:`wallguard.runtime.guarding.guarding_for` (the command
+    clipped to the profile's speed, the safety layer, the tracker's braking)."""
     loaded = resolve_profile(profile)
-    disc = replace(loaded, footprint=Footprint.circle(scene.robot.radius))
-    return guarding_for(disc, speed_limit=scene.robot.max_speed, wheel_base=wheel_base)
+    return guarding_for(loaded, speed_limit=scene.robot.max_speed, wheel_base=wheel_base)
+
+
+def robot_model(profile: RobotProfile, requested: RobotModel = "pointmass") -> RobotModel:
+    """The base a profile's robot runs on: ``requested``, except that a footprint that is
+    not a circle about its rotation centre (the wheelchair's rectangle) needs the
+    differential drive that turns it (a heading-less point mass would carry it sideways)."""
+    return requested if holonomic_footprint(profile) else "diffdrive"
 
 
 class _Run:
@@ -200,12 +225,14 @@ class RunOutput:
     """One run.
 
     Attributes:
-        trajectory: (T, 10) float64, :data:`wallguard.evaluation.metrics.TRAJECTORY_COLUMNS`.
+        trajectory: (T, 13) float64, :data:`wallguard.runs.TRAJECTORY_COLUMNS`.
         metrics: the row's metric fields.
+        robot: the base it ran on ("pointmass" or "diffdrive", :func:`robot_model`).
     """
 
     trajectory: FloatArray
     metrics: dict[str, Any] = field(default_factory=dict)
+    robot: str = "pointmass"
 
 
 def scene_path(scene: Scene) -> PlannedPath | None:
@@ -222,7 +249,7 @@ def run_one(
     operator: str,
     seed: int,
     *,
-    profile: str = "create2",
+    profile: str | RobotProfile = "create2",
     perception: Perception = "oracle",
     robot: RobotModel = "pointmass",
     path: PlannedPath | None = None,
@@ -230,120 +257,143 @@ def run_one(
     """Run ``scene`` with ``controller`` and the ``operator`` seeded by ``seed``.
 
     Args:
-        profile: the robot profile the safety layer uses (``wallguard`` controller).
+        profile: the robot: its footprint, drive and (``wallguard`` controller) safety
+            layer.
+        robot: the base asked for (a rectangular footprint always runs the differential
+            drive, :func:`robot_model`).
         path: the scene's planned path when the caller already has it (:func:`scene_path`).
     """
-    from wallguard.runtime.frame_sources import TickFrames
-    from wallguard.runtime.loop import Loop, LoopParams, run_virtual
+    from wallguard.runs import (
+        REST_SPEED,
+        clearances,
+        make_backend,
+        run_loop,
+        trajectory_from_ticks,
+    )
+    from wallguard.runtime.guarding import OutlinePerceiver, needs_outline
     from wallguard.runtime.perceivers import OraclePerceiver
-    from wallguard.runtime.robot_backends import PointMassRobot, SimRobot
 
     r = scene.robot
     if r.goal is None:
         message = f"scene {scene.name!r} ({scene.source}): the evaluation needs a goal"
         raise ValidationError(message)
+    chosen = resolve_profile(profile)
+    kind = robot_model(chosen, robot)
     path = path if path is not None else scene_path(scene)
     world = World(scene)
     run = _Run(make_operator(operator, scene, seed, path=path))
-    start = (r.x, r.y, r.theta)
+    base = wheel_base(scene, chosen) if kind == "diffdrive" else None
     # the wallguard controller is guarded the one way every run is: the command clipped to
     # the profile's speed, the safety layer, the tracker braking at its emergency limit
-    guarding = (
-        run_guarding(scene, profile, r.wheel_base if robot == "diffdrive" else None)
-        if controller.guard
-        else None
-    )
+    guarding = run_guarding(scene, chosen, base) if controller.guard else None
     speed_limit = guarding.speed_limit if guarding is not None else r.max_speed
-    backend: Any
-    tracker = None
-    if robot == "pointmass":
-        backend = PointMassRobot(start, (0.0, 0.0))
-    elif guarding is not None and guarding.tracker is not None:
-        tracker = guarding.tracker
-        backend = SimRobot(start, tracker.drive_params())
-    else:
-        from robot.diffdrive import DiffDriveParams
-        from robot.tracker import TrackerParams
-
-        drive = DiffDriveParams(wheel_base=r.wheel_base, max_wheel_speed=r.max_speed)
-        backend = SimRobot(start, drive)
-        tracker = TrackerParams(wheel_base=r.wheel_base, max_wheel_speed=r.max_speed)
+    backend = make_backend(scene, chosen, kind, guarding=guarding, speed_limit=speed_limit)
+    true_pose = backend.robot.true_pose
     if perception == "oracle":
-        perceiver: Any = OraclePerceiver(scene, backend.true_pose)
+        perceiver: Any = OraclePerceiver(scene, true_pose)
     else:
         from wallguard.runtime.perceivers import depth_obstacle_source
         from wallguard.sim import SourcePerceiver
 
         source = depth_obstacle_source(scene, width=160, height=120, seed=seed)
-        perceiver = SourcePerceiver(source, backend.true_pose)
+        perceiver = SourcePerceiver(source, true_pose)
     clock = [0.0]
     guard = (
         guarding.guard
         if guarding is not None
-        else make_guard(controller, scene, profile, world, clock, perception)
+        else make_guard(controller, scene, chosen.name, world, clock, perception)
     )
+    if perception == "oracle" and guarding is not None and needs_outline(chosen, scene):
+        perceiver = OutlinePerceiver(perceiver, scene, true_pose)
     # none and zones discard the model's output; it still runs (the loop's one path)
     table = controller.params or resolve_params("paper-exp1").to_dict()
     params = params_from_dict(table, where=f"controller {controller.name!r} params")
     dt = scene.dt
-    loop = Loop(
-        perceiver,
-        params,
-        run,
-        backend,
-        tracker=tracker,
-        settings=LoopParams(
-            speed_limit=speed_limit,
-            frame_period=dt,
-            max_step=max(0.2, 2.0 * dt),
-            stall_timeout=max(0.15, 3.0 * dt),
-        ),
-        guard=guard,
-        virtual_time=True,
-        model_points=guarding.model_points if guarding is not None else None,
-    )
-    frames = TickFrames()
     goal = np.asarray(r.goal, dtype=np.float64)
     # a goal at the start is a parked chair: the operator commands nothing, the run lasts
     parked = float(np.hypot(goal[0] - r.x, goal[1] - r.y)) <= r.goal_tolerance
-    rows: list[tuple[float, ...]] = []
-    ended: list[Outcome] = []
+    poses: list[tuple[float, float, float, float]] = []  # t, x, y, theta per tick
+    gaps: list[float] = []  # the footprint's clearance per tick, checked in batches
+    batch = max(1, round(CONTACT_CHECK / dt))
+    reached_at: list[int] = []
 
-    def frame(t: float, index: int) -> Any:
+    def check() -> None:
+        if len(gaps) < len(poses):
+            rows = np.array(poses[len(gaps) :], dtype=np.float64)
+            gaps.extend(clearances(scene, chosen, rows[:, 1:4], rows[:, 0]).tolist())
+            if any(g < 0.0 for g in gaps[-len(rows) :]):
+                run.over = True
+
+    def on_frame(t: float) -> None:
         clock[0] = t
-        return frames.frame(backend.true_pose(), t, index)
 
     def on_tick(tick: Any) -> None:
         x, y, theta = tick.true_pose if tick.true_pose is not None else tick.pose
-        t = float(tick.t)
-        _, distances = world.nearest((x, y), t)
-        gaps = distances - r.radius
-        clearance = float(gaps.min()) if len(gaps) else math.inf
-        if robot == "diffdrive":
-            vx, vy, _ = backend.velocity()
-            moving_at = (float(vx), float(vy))
-        else:
-            moving_at = (float(tick.velocity[0]), float(tick.velocity[1]))
-        before = rows[-1][4:6] if rows else (0.0, 0.0)
-        command = (float(tick.nominal[0]), float(tick.nominal[1]))
-        rows.append((t, x, y, theta, *moving_at, *command, clearance, float(tick.emergency)))
-        if clearance < 0.0:
-            hit = int(np.argmin(gaps))
-            at_rest = math.hypot(*before) < REST_SPEED and bool(world.moving[hit])
-            ended.append(Outcome(False, None, True, at_rest, world.names[hit]))
+        poses.append((round(float(tick.t), 9), float(x), float(y), float(theta)))
+        if (
+            not parked
+            and not reached_at
+            and math.hypot(goal[0] - x, goal[1] - y) <= r.goal_tolerance
+        ):
+            reached_at.append(len(poses) - 1)
             run.over = True
-        elif not parked and math.hypot(goal[0] - x, goal[1] - y) <= r.goal_tolerance:
-            ended.append(Outcome(True, t))
-            run.over = True
+        if len(poses) - len(gaps) >= batch:
+            check()
 
-    run_virtual(loop, frame, dt, scene.duration, on_tick=on_tick)
-    # the parked chair succeeds by staying untouched
-    outcome = ended[0] if ended else Outcome(parked, None)
-    trajectory = np.asarray(rows, dtype=np.float64).reshape(-1, 10)
+    ran = run_loop(
+        backend,
+        perceiver,
+        params,
+        run,
+        speed_limit=speed_limit,
+        period=dt,
+        duration=scene.duration,
+        guard=guard,
+        model_points=guarding.model_points if guarding is not None else None,
+        on_tick=on_tick,
+        on_frame=on_frame,
+    )
+    check()
+    clearance = np.asarray(gaps, dtype=np.float64)
+    trajectory = trajectory_from_ticks(
+        scene, chosen, ran.ticks, ran.velocities, clearance=clearance
+    )
+    touching = np.nonzero(clearance < 0.0)[0]
+    contact = int(touching[0]) if touching.size else None
+    goal_row = reached_at[0] if reached_at else None
+    if contact is not None and (goal_row is None or contact <= goal_row):
+        trajectory = trajectory[: contact + 1]
+        hit = _touched(scene, chosen, trajectory[-1])
+        before = trajectory[-2, 6] if len(trajectory) > 1 else 0.0
+        at_rest = bool(before < REST_SPEED and hit >= 0 and world.moving[hit])
+        outcome = Outcome(False, None, True, at_rest, world.names[hit] if hit >= 0 else "")
+    elif goal_row is not None:
+        trajectory = trajectory[: goal_row + 1]
+        outcome = Outcome(True, float(trajectory[-1, 0]))
+    else:
+        # the parked chair succeeds by staying untouched
+        outcome = Outcome(parked, None)
     optimal = path.length if path is not None else None
     metrics = run_metrics(trajectory, outcome, optimal, r.max_speed)
-    metrics["guard"] = profile if controller.guard else ""
-    return RunOutput(trajectory=trajectory, metrics=metrics)
+    metrics["guard"] = chosen.name if controller.guard else ""
+    return RunOutput(trajectory=trajectory, metrics=metrics, robot=kind)
+
+
+def _touched(scene: Scene, profile: RobotProfile, row: FloatArray) -> int:
+    """The index (in :class:`World` order: obstacles, then drop-offs) of the obstacle the
+    footprint at ``row``'s pose overlaps most, -1 when none does."""
+    from dataclasses import replace as replaced
+
+    from wallguard.runs import clearances
+
+    pose = np.asarray(row[1:4], dtype=np.float64).reshape(1, 3)
+    when = np.asarray(row[:1], dtype=np.float64)
+    parts = [replaced(scene, obstacles=(o,), dropoffs=()) for o in scene.obstacles]
+    parts += [replaced(scene, obstacles=(), dropoffs=(d,)) for d in scene.dropoffs]
+    gaps = [float(clearances(part, profile, pose, when)[0]) for part in parts]
+    if not gaps or not min(gaps) < 0.0:
+        return -1
+    return int(np.argmin(gaps))
 
 
 __all__ = [
@@ -354,6 +404,7 @@ __all__ = [
     "ZonesGuard",
     "controller_spec",
     "make_guard",
+    "robot_model",
     "run_one",
     "scene_path",
 ]
