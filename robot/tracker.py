@@ -236,6 +236,12 @@ class Tracker:
         self._output = limit_wheel_accel(self._output, command, p.max_wheel_accel, dt)
         return self._output
 
+    def commanded(self, v_left: float, v_right: float) -> None:
+        """The wheel speeds (m/s) actually written to the robot when a later stage (the
+        safety layer's motion check) changed this tracker's output: the acceleration
+        limit of the next call starts from them."""
+        self._output = (float(v_left), float(v_right))
+
     def _direction(self, bearing: float) -> bool:
         """Whether to track backwards, with hysteresis around +-90 degrees."""
         p = self.params

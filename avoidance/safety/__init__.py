@@ -4,14 +4,21 @@ guarantee)."""
 
 from avoidance.safety.braking import (
     admissible_speed,
-    rotation_allowance,
     speed_cap,
     stopping_distance,
 )
-from avoidance.safety.contract import Pose, SafetyDecision, SafetyRequest, VelocityGuard
+from avoidance.safety.contract import (
+    MotionDecision,
+    MotionRequest,
+    Pose,
+    SafetyDecision,
+    SafetyRequest,
+    VelocityGuard,
+)
 from avoidance.safety.errors import ProfileError, SafetyError
-from avoidance.safety.layer import ROTATION_SHARE, SafetyLayer
+from avoidance.safety.layer import ADMIT_SCALES, SafetyLayer
 from avoidance.safety.metrics import NO_COMMAND_SPEED, safety_summary
+from avoidance.safety.motion import MotionCheck, PredictedPath
 from avoidance.safety.profile import (
     PROFILES_DIR,
     Limits,
@@ -24,11 +31,15 @@ from avoidance.safety.profile import (
 from avoidance.safety.seen import check_sectors, forward_sector, in_sectors
 
 __all__ = [
+    "ADMIT_SCALES",
     "NO_COMMAND_SPEED",
     "PROFILES_DIR",
-    "ROTATION_SHARE",
     "Limits",
+    "MotionCheck",
+    "MotionDecision",
+    "MotionRequest",
     "Pose",
+    "PredictedPath",
     "ProfileError",
     "RobotProfile",
     "SafetyDecision",
@@ -44,7 +55,6 @@ __all__ = [
     "load_profile",
     "profile_from_dict",
     "profile_names",
-    "rotation_allowance",
     "safety_summary",
     "speed_cap",
     "stopping_distance",

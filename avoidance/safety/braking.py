@@ -18,8 +18,8 @@ Towards one obstacle point at boundary distance d with outward normal u (from th
 footprint towards the point), a straight stop along the unit direction e of the velocity
 covers S(s) of path. The footprint is convex, so the distance from a point to the
 footprint translated by x e is a convex function of x, never below its tangent d - x (e.u):
-the stop is contact-free if S(s) (e.u) <= d_free, d_free = d - stop_margin - sweep (the
-most the footprint's turning can eat). Points behind the motion (e.u <= 0) bind nothing.
+the stop is contact-free if S(s) (e.u) <= d_free, d_free = d - stop_margin (turning is
+checked exactly along the drive's motion, :mod:`avoidance.safety.motion`). Points behind the motion (e.u <= 0) bind nothing.
 """
 
 from __future__ import annotations
@@ -70,7 +70,7 @@ def speed_cap(
 
     Args:
         direction: (2,) unit vector of the motion, world frame.
-        free_distance: (P,) metres: boundary distance less the stop margin and the sweep.
+        free_distance: (P,) metres: boundary distance less the stop margin.
         normals: (P, 2) unit outward normals at the nearest boundary points, world frame.
     """
     if len(free_distance) == 0:
@@ -83,42 +83,4 @@ def speed_cap(
     return float(admissible_speed(path, latency, deceleration, jerk).min())
 
 
-def rotation_allowance(
-    free_distance: FloatArray,
-    reach: FloatArray,
-    latency: float,
-    angular_deceleration: float,
-    max_angular_speed: float,
-    share: float,
-) -> tuple[float, FloatArray]:
-    """The yaw rate the robot may turn at, and the distance that turn can eat per point.
-
-    Turning the footprint by phi about the rotation centre changes its distance to a point
-    by at most ``reach * phi``, with reach the smaller of the point's distance from the
-    rotation centre (the point seen from the footprint moves on that arc) and the
-    footprint's sweep radius (no boundary point moves farther). A turn at omega stops after
-    phi = omega T + omega^2 / (2 alpha) radians. The turn may eat ``share`` of every
-    point's free distance; what it may eat is then taken off the translation rule.
-
-    Args:
-        free_distance: (P,) metres, boundary distance less the stop margin.
-        reach: (P,) metres per radian (0: turning does not move the point's distance).
-
-    Returns:
-        (omega_max rad/s, sweep (P,) metres).
-    """
-    free = np.asarray(free_distance, dtype=np.float64)
-    arm = np.asarray(reach, dtype=np.float64)
-    moving = arm > 0.0
-    if not moving.any():
-        return max_angular_speed, np.zeros_like(free)
-    # the largest turn phi with arm * phi <= share * free for every point
-    phi = float((share * np.maximum(free[moving], 0.0) / arm[moving]).min())
-    a = angular_deceleration
-    omega = a * (math.sqrt(latency * latency + 2.0 * phi / a) - latency)
-    omega = min(omega, max_angular_speed)
-    turned = omega * latency + omega * omega / (2.0 * a)
-    return omega, arm * turned
-
-
-__all__ = ["admissible_speed", "rotation_allowance", "speed_cap", "stopping_distance"]
+__all__ = ["admissible_speed", "speed_cap", "stopping_distance"]

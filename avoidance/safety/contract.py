@@ -76,12 +76,72 @@ class SafetyDecision:
     clearance: float = math.inf
 
 
+@dataclass(frozen=True, slots=True, eq=False)
+class MotionRequest:
+    """The drive's command of one period, for the last check before it is written.
+
+    Twists are (vx m/s, vy m/s, omega rad/s) in the robot base frame now: a differential
+    drive has vy = 0 and its velocity turns with it; a holonomic base (the point mass)
+    keeps its velocity fixed in the world while its heading turns at omega.
+
+    Attributes:
+        dt: seconds since the previous command.
+        pose: (x, y, theta) odometry pose of the rotation centre.
+        state: (3,) the twist the drive moves at now (odometry, the simulated drive).
+        command: (3,) the twist the drive is about to be told.
+        points_world: (P, 2) metres, odometry frame: every point the robot must not
+            reach (the same as the period's ``SafetyRequest`` obstacles and hazards).
+        latency: seconds: the frame's age plus one command period.
+        holonomic: the base is holonomic (see above); False: a differential drive.
+    """
+
+    dt: float
+    pose: Pose
+    state: FloatArray
+    command: FloatArray
+    points_world: FloatArray = field(default_factory=_empty_points)
+    latency: float = 0.0
+    holonomic: bool = False
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class MotionDecision:
+    """What the drive is told.
+
+    Attributes:
+        command: (3,) body twist: the request's command scaled along its own path
+            (``scale``), or a stop.
+        scale: [0, 1]: the share of the requested twist kept.
+        admissible: whether ``command`` passed the check (False: nothing did, not even a
+            stop: the drive brakes as hard as it can).
+        emergency: the check cut the command (the comfortable shaping did not foresee it).
+        slack: metres: the check's slack of ``command`` (>= 0 when admissible).
+    """
+
+    command: FloatArray
+    scale: float = 1.0
+    admissible: bool = True
+    emergency: bool = False
+    slack: float = math.inf
+
+
 class VelocityGuard(Protocol):
-    """Anything the loop can put between the model and the tracker."""
+    """Anything the loop can put between the model and the robot: ``step`` shapes the
+    model's velocity before the tracker, ``admit`` has the last word on the drive's
+    command (the motion the drive will make, checked against every reported point)."""
 
     def step(self, request: SafetyRequest) -> SafetyDecision: ...
+
+    def admit(self, request: MotionRequest) -> MotionDecision: ...
 
     def reset(self, velocity: npt.ArrayLike = (0.0, 0.0)) -> None: ...
 
 
-__all__ = ["Pose", "SafetyDecision", "SafetyRequest", "VelocityGuard"]
+__all__ = [
+    "MotionDecision",
+    "MotionRequest",
+    "Pose",
+    "SafetyDecision",
+    "SafetyRequest",
+    "VelocityGuard",
+]

@@ -23,17 +23,21 @@ import numpy.typing as npt
 FloatArray = npt.NDArray[np.float64]
 
 #: ``params`` layout of :func:`decide` (profile constants, packed once per layer).
-P_YIELD, P_MAX_SPEED, P_LATENCY_BUDGET, P_STOP_MARGIN, P_SWEEP = 0, 1, 2, 3, 4
-P_ANGULAR_DECEL, P_MAX_ANGULAR, P_COMFORT_ACCEL, P_COMFORT_JERK, P_EMERGENCY_DECEL = 5, 6, 7, 8, 9
-P_RECTANGLE, P_RADIUS, P_HALF_X, P_HALF_Y, P_CENTRE_X, P_CENTRE_Y = 10, 11, 12, 13, 14, 15
-P_ROTATION_SHARE, P_SMALL_SPEED = 16, 17
-N_PARAMS = 18
+P_YIELD, P_MAX_SPEED, P_LATENCY_BUDGET, P_STOP_MARGIN, P_MAX_ANGULAR = 0, 1, 2, 3, 4
+P_COMFORT_ACCEL, P_COMFORT_JERK, P_EMERGENCY_DECEL = 5, 6, 7
+P_RECTANGLE, P_RADIUS, P_HALF_X, P_HALF_Y, P_CENTRE_X, P_CENTRE_Y = 8, 9, 10, 11, 12, 13
+P_SMALL_SPEED, P_RESPONSE = 14, 15
+N_PARAMS = 16
 
 #: Reason codes written to ``out[6]`` (the reference's strings, in this order).
 REASONS = ("free", "intent", "yield", "stop-distance", "comfort", "fault")
 _FREE, _INTENT, _YIELD, _STOP, _COMFORT, _FAULT = 0, 1, 2, 3, 4, 5
 
 _TWO_PI = 2.0 * math.pi
+#: A period whose commanded acceleration or jerk exceeds the comfort limits by more than
+#: this factor is an emergency (docs/safety.md §3: the drive's response smooths what is
+#: below it; the executed motion's figures hold the limits within 1.05 x).
+COMFORT_TOLERANCE = 1.5
 
 
 @nb.njit(cache=True, nogil=True)
@@ -89,6 +93,7 @@ def decide(
     theta: float,
     dt: float,
     request_latency: float,
+    lag: float,
     points: FloatArray,
     sectors: FloatArray,
     seen_steps: FloatArray,
@@ -103,6 +108,8 @@ def decide(
         model, operator: (2,) X'_v and X'_e, m/s, world frame.
         pose_x, pose_y, theta: the rotation centre's pose, metres and radians.
         dt: seconds of the period (> 0); request_latency: seconds.
+        lag: metres the drive covers beyond its command (its lag), taken off every free
+            distance.
         points: (P, 2) metres, world frame: obstacles then hazards.
         sectors: (S, 2) radians, base frame: the seen sectors.
         seen_steps: (K,) the sideways fractions tried, 1 down to 0.
@@ -190,8 +197,9 @@ def decide(
     if n > max_speed:
         wx, wy = wx * (max_speed / n), wy * (max_speed / n)
 
-    # §1: free distances from the footprint (the footprint's nearest) and the turn
-    latency = max(request_latency, params[P_LATENCY_BUDGET], dt)
+    # §1: free distances from the footprint (the footprint's nearest); the reaction time
+    # includes the drive's response
+    latency = max(request_latency, params[P_LATENCY_BUDGET], dt) + params[P_RESPONSE]
     c, s = math.cos(theta), math.sin(theta)
     free = np.empty(n_points)
     normals = np.empty((n_points, 2))
@@ -224,20 +232,10 @@ def decide(
                 distance = max(qx, qy)
         normals[k, 0] = nx * c + ny * -s
         normals[k, 1] = nx * s + ny * c
-        free[k] = distance - params[P_STOP_MARGIN]
+        free[k] = distance - params[P_STOP_MARGIN] - lag
         clearance = min(clearance, distance)
-    sweep_radius = params[P_SWEEP]
+    # turning is checked exactly along the drive's motion (the layer's ``admit``)
     omega = params[P_MAX_ANGULAR]
-    if sweep_radius > 0.0 and n_points > 0:
-        phi = math.inf
-        for k in range(n_points):
-            phi = min(phi, params[P_ROTATION_SHARE] * max(free[k], 0.0) / sweep_radius)
-        a = params[P_ANGULAR_DECEL]
-        omega = a * (math.sqrt(latency * latency + 2.0 * phi / a) - latency)
-        omega = min(omega, params[P_MAX_ANGULAR])
-        turned = omega * latency + omega * omega / (2.0 * a)
-        for k in range(n_points):
-            free[k] = free[k] - sweep_radius * turned
 
     a_comfort = params[P_COMFORT_ACCEL]
     j_comfort = params[P_COMFORT_JERK]
@@ -323,6 +321,9 @@ def decide(
     if out_speed > small:
         drx, dry = outx / out_speed, outy / out_speed
         decel = params[P_EMERGENCY_DECEL]
+        # the emergency cut charges no lag reserve: the hard rule is the motion check's
+        for k in range(n_points):
+            free[k] = free[k] + lag
         cap_e = _speed_cap(drx, dry, free, normals, latency, decel, math.inf)
         if out_speed > cap_e + 1e-9:
             reason = _STOP
@@ -347,6 +348,14 @@ def decide(
             emergency = braking > a_comfort + 1e-9 or jolt > j_comfort * (1.0 + 1e-9)
             if emergency:
                 accx, accy = 0.0, 0.0  # the comfort tracker starts afresh from here
+    # §3: a period beyond the comfort limits (an intent cut, a landing on a moving cap) is
+    # an emergency, and counted as one
+    # (a stop's last period, landing on zero, is not: docs/safety.md §3)
+    if not emergency and not (outx == 0.0 and outy == 0.0):
+        jolt = math.hypot(accx - apx, accy - apy) / dt
+        emergency = (
+            jolt > COMFORT_TOLERANCE * j_comfort or math.hypot(accx, accy) > COMFORT_TOLERANCE * a_comfort
+        )
     out[0], out[1], out[2], out[3] = outx, outy, accx, accy
     out[4] = 1.0 if emergency else 0.0
     out[5] = 1.0 if math.hypot(outx - mx, outy - my) > 1e-9 else 0.0
@@ -355,4 +364,4 @@ def decide(
     out[8] = clearance
 
 
-__all__ = ["N_PARAMS", "REASONS", "decide"]
+__all__ = ["COMFORT_TOLERANCE", "N_PARAMS", "REASONS", "decide"]

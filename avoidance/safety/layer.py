@@ -39,20 +39,31 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from avoidance.safety.braking import rotation_allowance, speed_cap
-from avoidance.safety.contract import SafetyDecision, SafetyRequest
+from avoidance.safety.braking import speed_cap
+from avoidance.safety.contract import (
+    MotionDecision,
+    MotionRequest,
+    SafetyDecision,
+    SafetyRequest,
+)
+from avoidance.safety.motion import CHECK_SPACING, MotionCheck
 from avoidance.safety.profile import RobotProfile
 from avoidance.safety.seen import check_sectors, forward_sector, in_sectors
+from interfaces.drive import respond
 from interfaces.validation import check_number
 
 FloatArray = npt.NDArray[np.float64]
 
-#: Share of each point's free distance that turning may eat (the rest is for translation).
-ROTATION_SHARE = 0.25
+#: A period whose commanded acceleration or jerk exceeds the comfort limits by more than
+#: this factor is an emergency (docs/safety.md §3; the kernel's own copy must be equal).
+COMFORT_TOLERANCE = 1.5
 #: Speeds below this (m/s) are no motion.
 SMALL_SPEED = 1e-6
 #: How finely the sideways part is shortened to reach seen space (steps from 1 to 0).
 _SEEN_STEPS = np.linspace(1.0, 0.0, 65)
+#: The shares of a command the motion check tries, after the whole one, when that one is
+#: not admissible (largest first; the last is a stop).
+ADMIT_SCALES = np.array([0.85, 0.7, 0.55, 0.4, 0.3, 0.2, 0.12, 0.06, 0.0])
 
 
 def _norm(v: FloatArray) -> float:
@@ -104,8 +115,10 @@ class SafetyLayer:
         self._v = np.zeros(2)
         self._a = np.zeros(2)
         self._last_out: FloatArray | None = None  # the compiled step's output, if _v/_a are its views
+        self._drive_speed = 0.0  # m/s: how fast the drive moves (it lags its command)
         self._kernel: tuple[FloatArray, Any, tuple[str, ...]] | None = None
         self._forward = np.ascontiguousarray(forward_sector(profile.safety.field_of_view))
+        self._checks: dict[bool, MotionCheck] = {}
 
     @property
     def velocity(self) -> FloatArray:
@@ -122,12 +135,101 @@ class SafetyLayer:
         self._v = np.asarray(velocity, dtype=np.float64).reshape(2).copy()
         self._a = np.zeros(2)
         self._last_out = None
+        self._drive_speed = _norm(self._v)
+
+    def motion_check(self, *, holonomic: bool = False) -> MotionCheck:
+        """The profile's admissibility check for a differential drive or a holonomic base."""
+        check = self._checks.get(holonomic)
+        if check is None:
+            p = self.profile
+            check = MotionCheck(
+                p.footprint,
+                p.drive,
+                p.safety.stop_margin,
+                holonomic=holonomic,
+                compiled=self.compiled,
+            )
+            self._checks[holonomic] = check
+        return check
+
+    def admit(self, request: MotionRequest) -> MotionDecision:
+        """The last word on the drive's command (docs/safety.md §1): the largest share of
+        ``request.command`` (the whole, else :data:`ADMIT_SCALES`, along the same path)
+        whose motion, the drive told it for the reaction time and then to stop, keeps the
+        footprint off every reported point (:class:`~avoidance.safety.motion.MotionCheck`);
+        a stop when none is. A cut is an emergency: the layer's comfort state restarts
+        from the command kept."""
+        command = np.asarray(request.command, dtype=np.float64).reshape(3)
+        if not self.profile.safety.enabled:
+            return MotionDecision(command=command.copy())
+        check = self.motion_check(holonomic=bool(request.holonomic))
+        dt = check_number("MotionRequest.dt (s)", request.dt, low=0.0, low_open=True, high=10.0)
+        state = np.asarray(request.state, dtype=np.float64).reshape(3)
+        points = _points("points_world", request.points_world)
+        pose = tuple(float(p) for p in request.pose)
+        if not (
+            len(pose) == 3
+            and all(math.isfinite(p) for p in pose)
+            and bool(np.all(np.isfinite(command)))
+            and bool(np.all(np.isfinite(state)))
+            and bool(np.all(np.isfinite(points)))
+            and math.isfinite(float(request.latency))
+        ):
+            self.reset((0.0, 0.0))
+            return MotionDecision(command=np.zeros(3), scale=0.0, admissible=False, emergency=True, slack=-math.inf)
+        hold = max(float(request.latency), self.profile.safety.latency_budget, dt)
+        self._drive_speed = float(math.hypot(state[0], state[1]))  # measured: the next step's lag
+        x, y, theta = pose
+        c, s = math.cos(theta), math.sin(theta)
+        local = points - (x, y)
+        base = np.ascontiguousarray(local @ np.array(((c, -s), (s, c))))  # world -> base
+        if not np.any(command):
+            slack = float(check.slack(state, command[None, :], hold, base)[0])
+            return MotionDecision(command=command.copy(), admissible=slack >= 0.0, slack=slack)
+        whole = float(check.slack(state, command[None, :], hold, base)[0])
+        if whole >= 0.0:
+            return MotionDecision(command=command.copy(), slack=whole)
+        slacks = check.slack(state, ADMIT_SCALES[:, None] * command[None, :], hold, base)
+        ok = np.flatnonzero(slacks >= 0.0)
+        k = int(ok[0]) if len(ok) else len(ADMIT_SCALES) - 1
+        scale = float(ADMIT_SCALES[k])
+        kept = command * scale
+        # the comfort tracker restarts from what the drive is told (world frame)
+        self._v = np.array((c * kept[0] - s * kept[1], s * kept[0] + c * kept[1]))
+        self._a = np.zeros(2)
+        self._last_out = None
+        return MotionDecision(
+            command=kept,
+            scale=scale,
+            admissible=bool(len(ok)),
+            emergency=True,
+            slack=float(slacks[k]),
+        )
 
     def step(self, request: SafetyRequest) -> SafetyDecision:
         """One command period: the velocity the robot is commanded (see the module docstring)."""
         if self.compiled and self.profile.safety.enabled:
             return self._step_compiled(request)
         return self._step_reference(request)
+
+    def _lag_distance(self, dt: float) -> float:
+        """Metres the drive will still cover beyond what the stopping rule charges its
+        command for: its speed runs ahead of a falling command by (x - s), and a first-order
+        drive covers (x - s) tau more than its command before it settles. ``x`` is the
+        drive's speed (measured at the last ``admit``, else predicted from the commands),
+        moved on by this period; (x - s) is at least a tau, its value during a comfortable
+        stop."""
+        drive = self.profile.drive
+        if drive.response_time == 0.0 or not math.isfinite(dt) or dt <= 0.0:
+            return 0.0
+        command = _norm(self._v)
+        x = respond((self._drive_speed, 0.0, 0.0), (command, 0.0, 0.0), dt, drive)[0]
+        self._drive_speed = x
+        # while the command falls at the comfort deceleration a, a first-order drive runs
+        # a tau ahead of it: that much is kept in reserve from the start, so the cap does
+        # not shrink under a stop already under way
+        steady = self.profile.limits.comfort_acceleration * drive.response_time
+        return max(x - command, steady) * drive.response_time
 
     def _compiled(self) -> tuple[FloatArray, Any, tuple[str, ...]]:
         """The profile's constants as the kernel reads them, the kernel and its reason
@@ -144,9 +246,7 @@ class SafetyLayer:
             packed[k.P_YIELD] = 1.0 if settings.yield_ else 0.0
             packed[k.P_MAX_SPEED] = limits.max_speed
             packed[k.P_LATENCY_BUDGET] = settings.latency_budget
-            packed[k.P_STOP_MARGIN] = settings.stop_margin
-            packed[k.P_SWEEP] = footprint.sweep_radius
-            packed[k.P_ANGULAR_DECEL] = limits.angular_deceleration
+            packed[k.P_STOP_MARGIN] = settings.stop_margin + CHECK_SPACING
             packed[k.P_MAX_ANGULAR] = limits.max_angular_speed
             packed[k.P_COMFORT_ACCEL] = limits.comfort_acceleration
             packed[k.P_COMFORT_JERK] = limits.comfort_jerk
@@ -156,8 +256,8 @@ class SafetyLayer:
             packed[k.P_HALF_X] = footprint.length / 2
             packed[k.P_HALF_Y] = footprint.width / 2
             packed[k.P_CENTRE_X : k.P_CENTRE_Y + 1] = footprint.centre_base
-            packed[k.P_ROTATION_SHARE] = ROTATION_SHARE
             packed[k.P_SMALL_SPEED] = SMALL_SPEED
+            packed[k.P_RESPONSE] = self.profile.drive.response_time
             self._kernel = (packed, k.decide, k.REASONS)
         return self._kernel
 
@@ -197,6 +297,7 @@ class SafetyLayer:
             pose[2],
             float(dt),
             float(request.latency),
+            self._lag_distance(float(dt)),
             points if points.flags.c_contiguous else np.ascontiguousarray(points),
             sectors,
             _SEEN_STEPS,
@@ -264,22 +365,18 @@ class SafetyLayer:
         wanted, reason = self._intent(command, model, theta, sectors)
         wanted = _clip_norm(wanted, limits.max_speed)
 
-        # §1: free distances from the footprint (and what turning may eat of them)
-        latency = max(float(request.latency), settings.latency_budget, dt)
-        distance, _, normals = self.profile.footprint.nearest((x, y, theta), points)
-        free = distance - settings.stop_margin
-        # a reported point stands for an obstacle of unknown extent (a wall's nearest point):
-        # turning may bring the farthest corner to it, so every point gets the sweep radius
-        reach = np.full(len(points), self.profile.footprint.sweep_radius)
-        omega, sweep = rotation_allowance(
-            free,
-            reach,
-            latency,
-            limits.angular_deceleration,
-            limits.max_angular_speed,
-            ROTATION_SHARE,
+        # §1: free distances from the footprint; the reaction time includes the drive's
+        # response. Turning is checked exactly along the drive's motion (``admit``).
+        latency = (
+            max(float(request.latency), settings.latency_budget, dt)
+            + self.profile.drive.response_time
         )
-        free = free - sweep
+        distance, _, normals = self.profile.footprint.nearest((x, y, theta), points)
+        # the shaping aims one check spacing beyond the margin: the motion check's own
+        # tolerance (``motion.CHECK_SPACING``), so a comfortable stop never meets it
+        lag = self._lag_distance(dt)
+        free = distance - (settings.stop_margin + CHECK_SPACING) - lag
+        omega = limits.max_angular_speed
         target = wanted
         speed = _norm(target)
         if speed > SMALL_SPEED:
@@ -334,10 +431,12 @@ class SafetyLayer:
         out_speed = _norm(out)
         if out_speed > SMALL_SPEED:
             direction = out / out_speed
-            cap_e = speed_cap(direction, free, normals, latency, limits.emergency_deceleration)
+            # the emergency cut charges no lag reserve: the hard rule is ``admit``'s
+            free_e = free + lag
+            cap_e = speed_cap(direction, free_e, normals, latency, limits.emergency_deceleration)
             if out_speed > cap_e + 1e-9:
                 reason = "stop-distance"
-                out = self._emergency(direction, out_speed, cap_e, free, normals, latency, dt)
+                out = self._emergency(direction, out_speed, cap_e, free_e, normals, latency, dt)
                 accel = (out - self._v) / dt
                 # an emergency is a cut beyond the comfort limits: braking harder than the
                 # comfort acceleration, or changing the acceleration faster than its jerk
@@ -349,6 +448,15 @@ class SafetyLayer:
                 )
                 if emergency:
                     accel = np.zeros(2)  # the comfort tracker starts afresh from here
+        if not emergency and np.any(out):
+            # §3: a period beyond the comfort limits (an intent cut, a landing on a moving
+            # cap) is an emergency, and counted as one; a stop's last period, landing on
+            # zero, is not (docs/safety.md §3)
+            jolt = _norm(accel - self._a) / dt
+            emergency = (
+                jolt > COMFORT_TOLERANCE * limits.comfort_jerk
+                or _norm(accel) > COMFORT_TOLERANCE * limits.comfort_acceleration
+            )
         self._v, self._a = out.copy(), accel
         self._last_out = None
         return SafetyDecision(
@@ -475,4 +583,4 @@ class SafetyLayer:
         return direction * min(cap, speed)
 
 
-__all__ = ["ROTATION_SHARE", "SafetyLayer"]
+__all__ = ["ADMIT_SCALES", "SafetyLayer"]

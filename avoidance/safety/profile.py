@@ -229,6 +229,12 @@ class RobotProfile:
             "reference_radius (m)", self.reference_radius, low=0.0, high=2.0, error=ProfileError
         )
         object.__setattr__(self, "reference_radius", r)
+        if self.safety.enabled and not self.limits.finite:
+            message = (
+                "the safety layer needs finite limits: set every [limits] value or "
+                "safety.enabled = false"
+            )
+            raise ProfileError(message)
         table = self.drive_table
         if table is not None:
             lim = self.limits
@@ -272,12 +278,6 @@ class RobotProfile:
             max_yaw_acceleration=table.yaw_acceleration,
             response_time=table.response_time,
         )
-        if self.safety.enabled and not self.limits.finite:
-            message = (
-                "the safety layer needs finite limits: set every [limits] value or "
-                "safety.enabled = false"
-            )
-            raise ProfileError(message)
 
     def clip_command(self, velocity: npt.ArrayLike) -> FloatArray:
         """(2,) m/s: ``velocity`` with its speed cut to ``limits.max_speed`` (direction kept);

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from avoidance import SafetyLayer, SafetyRequest, load_profile
-from avoidance.safety.contract import SafetyDecision
+from avoidance.safety.contract import MotionDecision, MotionRequest, SafetyDecision
 
 PROFILES = ("create2", "wheelchair", "paper")
 
@@ -86,16 +86,25 @@ def test_compiled_layer_stops_on_a_non_finite_input_as_the_reference_does() -> N
 
 
 class _Recording:
-    """A velocity guard that hands every request to a layer and keeps it."""
+    """A velocity guard that hands every request to a layer and keeps it (and the motion
+    checks between them, which tell the layer how fast the drive moves)."""
 
     def __init__(self, layer: SafetyLayer) -> None:
         self.layer = layer
         self.requests: list[SafetyRequest] = []
+        self.decisions: list[SafetyDecision] = []
+        self.admits: list[list[MotionRequest]] = []
         self.start: Any = (0.0, 0.0)
 
     def step(self, request: SafetyRequest) -> SafetyDecision:
         self.requests.append(request)
-        return self.layer.step(request)
+        self.admits.append([])
+        self.decisions.append(self.layer.step(request))
+        return self.decisions[-1]
+
+    def admit(self, request: MotionRequest) -> MotionDecision:
+        self.admits[-1].append(request)
+        return self.layer.admit(request)
 
     def reset(self, velocity: Any = (0.0, 0.0)) -> None:
         self.start = velocity
@@ -116,10 +125,15 @@ def test_a_guarded_run_of_the_cluttered_room_gets_the_same_decisions_from_either
     replay = SafetyLayer(profile)
     replay.reset(recording.start)
     assert len(recording.requests) == len(reference.ticks) > 100
-    for request, tick in zip(recording.requests, reference.ticks, strict=True):
+    for request, admits, expected in zip(
+        recording.requests, recording.admits, recording.decisions, strict=True
+    ):
         decision = replay.step(request)
-        np.testing.assert_allclose(decision.velocity, tick.velocity, rtol=0, atol=1e-9)
-        assert decision.reason == tick.guard_reason
+        np.testing.assert_allclose(decision.velocity, expected.velocity, rtol=0, atol=1e-9)
+        assert decision.reason == expected.reason
+        assert decision.emergency == expected.emergency
+        for motion in admits:
+            replay.admit(motion)
     # closed loop: rounding-level differences may take another branch of the comfort
     # tracker now and then (a landing one period later), never a different path
     fast = simulate(scene, params, guard=SafetyLayer(profile), duration=6.0)

@@ -15,10 +15,10 @@ from avoidance.safety import (
     VelocityGuard,
     admissible_speed,
     in_sectors,
-    rotation_allowance,
     speed_cap,
     stopping_distance,
 )
+from avoidance.safety.motion import CHECK_SPACING
 
 CREATE2 = load_profile("create2")
 CHAIR = load_profile("wheelchair")
@@ -151,26 +151,30 @@ def test_a_robot_touching_its_stop_margin_may_still_back_away_or_slide_along():
 
 def chair_free(distance: float) -> float:
     """The chair's free distance to a point ``distance`` ahead of its front: less the stop
-    margin and less what a turn may sweep (a quarter of it: the point is farther from the
-    axle than the corners, so the corners' sweep radius binds)."""
-    free = distance - CHAIR.safety.stop_margin
-    reach = np.array([CHAIR.footprint.sweep_radius])
-    return free - rotation_allowance(np.array([free]), reach, 0.15, 2.0, 1.5, 0.25)[1][0]
+    margin and the motion check's spacing (the shaping aims that far beyond the margin;
+    turning is checked along the drive's motion by ``admit``, not here)."""
+    return distance - CHAIR.safety.stop_margin - CHECK_SPACING
+
+
+#: The chair's reaction time in the stopping rule: its latency budget plus its drive's
+#: response time.
+CHAIR_REACTION = CHAIR.safety.latency_budget + CHAIR.drive.response_time
 
 
 def test_an_obstacle_inside_the_emergency_distance_is_an_emergency():
-    # 1.0 m ahead of the front at 1.5 m/s: a comfortable stop needs 1.78 m, an emergency
-    # stop 0.79 m (0.15 s latency, 2 m/s^2) plus the 5 cm margin and a quarter for turning
+    # 1.1 m ahead of the front at 1.5 m/s: a comfortable stop needs 2.08 m, an emergency
+    # stop 1.09 m (0.15 s latency and 0.2 s response, 2 m/s^2) plus the 6 cm the shaping
+    # keeps (margin and the check's spacing)
     layer = steady(CHAIR, (1.5, 0.0))
-    pillar = [[0.80 + 1.0, 0.0]]
+    pillar = [[0.80 + 1.1, 0.0]]
     decision = layer.step(request((1.5, 0.0), (1.5, 0.0), pillar))
     assert decision.emergency and decision.reason == "stop-distance"
     speed = float(np.hypot(*decision.velocity))
     # the speed an emergency stop allows, and no slower than the drive can brake
-    free = chair_free(1.0)
-    assert speed == pytest.approx(float(admissible_speed(free, 0.15, 2.0)))
+    free = chair_free(1.1)
+    assert speed == pytest.approx(float(admissible_speed(free, CHAIR_REACTION, 2.0)))
     assert speed >= 1.5 - 2.0 * DT - 1e-9
-    assert decision.clearance == pytest.approx(1.0)
+    assert decision.clearance == pytest.approx(1.1)
 
 
 def test_an_obstacle_too_close_for_the_drive_gets_the_slowest_safe_command():
@@ -179,7 +183,7 @@ def test_an_obstacle_too_close_for_the_drive_gets_the_slowest_safe_command():
     layer = steady(CHAIR, (1.5, 0.0))
     decision = layer.step(request((1.5, 0.0), (1.5, 0.0), [[0.80 + 0.3, 0.0]]))
     assert decision.emergency
-    allowed = float(admissible_speed(chair_free(0.30), 0.15, 2.0))
+    allowed = float(admissible_speed(chair_free(0.30), CHAIR_REACTION, 2.0))
     assert np.hypot(*decision.velocity) == pytest.approx(allowed)
     layer = steady(CHAIR, (1.5, 0.0))
     decision = layer.step(request((1.5, 0.0), (1.5, 0.0), [[0.80 + 0.02, 0.0]]))
@@ -196,28 +200,12 @@ def test_hazards_brake_like_obstacles():
     assert braked.reason == "stop-distance"
 
 
-def test_turning_is_slowed_near_obstacles_so_the_corners_do_not_sweep_into_them():
+def test_the_yaw_rate_is_the_drives_own_turning_is_checked_along_its_motion():
+    # the worst-corner sweep bound is gone: the shaping step leaves the yaw rate to the
+    # drive's limit, and ``admit`` checks the footprint swept along the arc
     layer = SafetyLayer(CHAIR)
-    far = layer.step(request((0.2, 0.0), (0.2, 0.0), [[5.0, 0.0]]))
     near = layer.step(request((0.2, 0.0), (0.2, 0.0), [[0.9, 0.6]]))
-    assert far.max_angular_speed == CHAIR.limits.max_angular_speed
-    assert 0.0 < near.max_angular_speed < far.max_angular_speed
-    omega, sweep = rotation_allowance(
-        np.array([0.4, 2.0]), np.array([CHAIR.footprint.sweep_radius, 0.3]), 0.15, 2.0, 1.5, 0.25
-    )
-    assert sweep[0] == pytest.approx(0.25 * 0.4)  # the nearest point binds the turn
-    assert sweep[1] == pytest.approx(0.3 / CHAIR.footprint.sweep_radius * 0.1)
-    assert omega < 1.5
-    # a wall beside the axle reported by its nearest point: the front corner may swing into
-    # the rest of that wall, so it limits the turn as much as a wall ahead of the corner
-    side = SafetyLayer(CHAIR).step(request((0.2, 0.0), (0.2, 0.0), [[0.0, 0.33 + 0.15]]))
-    ahead = SafetyLayer(CHAIR).step(request((0.2, 0.0), (0.2, 0.0), [[0.80 + 0.15, 0.0]]))
-    assert side.max_angular_speed == pytest.approx(ahead.max_angular_speed)
-    # the Create 2 turns on the spot: no sweep, no limit
-    assert (
-        SafetyLayer(CREATE2).step(request((0.2, 0.0), (0.2, 0.0), [[0.3, 0.0]])).max_angular_speed
-        == 4.2
-    )
+    assert near.max_angular_speed == CHAIR.limits.max_angular_speed
 
 
 def test_non_finite_inputs_stop_the_robot():

@@ -36,7 +36,7 @@ import numpy as np
 import numpy.typing as npt
 
 from avoidance import ImpedanceController, ImpedanceParams
-from avoidance.safety.contract import SafetyRequest
+from avoidance.safety.contract import MotionRequest, SafetyRequest
 from interfaces.errors import WallGuardError
 from interfaces.frames import Frame
 from interfaces.obstacle import Obstacle
@@ -483,10 +483,20 @@ class Loop:
         limited = False
         reason = "off"
         turn_limit = math.inf
+        guarded_points = obstacles_world
+        latency = self.settings.frame_period
         if self.guard is not None:
             age = 0.0 if self.virtual_time else max(0.0, self.clock() - arrival)
             latency = age + self.settings.frame_period
-            guarded_points = obstacles_world
+            reported = (
+                obstacles_world
+                if perceived.guard_points_world is None
+                else _points_array(perceived.guard_points_world)
+            )
+            hazards = _points_array(perceived.hazards_world)
+            if len(hazards):
+                reported = np.concatenate([reported, hazards], axis=0)
+            guarded_points = reported
             guard_operator = nominal.copy()
             guard_profile = getattr(self.guard, "profile", None)
             # (a scene whose obstacles all stand still has nothing to predict: skipped)
@@ -503,9 +513,8 @@ class Loop:
                 )
 
                 horizon = stop_horizon(guard_profile, min(asked, limit), latency)
-                guarded_points = with_predicted_positions(
-                    obstacles_world, velocities_world, horizon
-                )
+                ahead = with_predicted_positions(obstacles_world, velocities_world, horizon)
+                guarded_points = np.concatenate([reported, ahead[len(obstacles_world) :]], axis=0)
                 if walks_into_footprint(
                     guard_profile, pose, obstacles_world, velocities_world, horizon
                 ):
@@ -518,7 +527,6 @@ class Loop:
                     operator_velocity=guard_operator,
                     model_velocity=model_velocity.copy(),
                     obstacles_world=guarded_points,
-                    hazards_world=_points_array(perceived.hazards_world),
                     latency=latency,
                     seen_sectors=self.seen_sectors,
                 )
@@ -532,8 +540,7 @@ class Loop:
                 or velocity[1] != model_velocity[1]
             )
             reason = str(decision.reason)
-            if limited:
-                profile = None  # the robot holds the guard's velocity, not the model's path
+            profile = None  # a guarded robot holds the guard's velocity, never the model's path
         force_done = self.clock()
 
         state = "run"
@@ -553,8 +560,14 @@ class Loop:
                 self.robot.drive(*wheels)
         elif self.holonomic:
             wheels = (0.0, 0.0)
-            path = profile if profile is not None else velocity.reshape(1, 2)
             intent = _turned_towards(nominal, pose[2], turn_limit * dt)
+            if self.guard is not None:
+                velocity, intent, cut = self._admit_velocity(
+                    pose, velocity, intent, guarded_points, latency, dt
+                )
+                if cut:
+                    emergency = limited = True
+            path = profile if profile is not None else velocity.reshape(1, 2)
             self.robot.drive_velocity(path, dt / len(path), intent)  # type: ignore[attr-defined]
         else:
             wheels = self.tracker.wheel_speeds(
@@ -563,6 +576,12 @@ class Loop:
                 dt,
                 max_angular_speed=turn_limit,
             )
+            if self.guard is not None:
+                wheels, cut = self._admit_wheels(pose, wheels, guarded_points, latency, dt)
+                if cut:
+                    forward = 0.5 * (wheels[0] + wheels[1])
+                    velocity = forward * np.array((math.cos(pose[2]), math.sin(pose[2])))
+                    emergency = limited = True
             self.robot.drive(*wheels)
         command_done = self.clock()
 
@@ -607,6 +626,85 @@ class Loop:
         for sink in self.sinks:
             sink.write(tick)
         return tick
+
+
+    def _state_twist(self, pose: Pose) -> FloatArray:
+        """(3,) the robot's velocity now as a base-frame twist (vx, vy, omega)."""
+        vx, vy, omega = self.robot.velocity()
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        return np.array((c * vx + s * vy, -s * vx + c * vy, omega), dtype=np.float64)
+
+    def _admit_wheels(
+        self,
+        pose: Pose,
+        wheels: tuple[float, float],
+        points: FloatArray,
+        latency: float,
+        dt: float,
+    ) -> tuple[tuple[float, float], bool]:
+        """The guard's last word on a differential drive's wheel speeds: the command's
+        (v, omega) checked along the drive's motion, scaled down on its own arc when it is
+        not admissible; (wheels, whether they were cut)."""
+        assert self.guard is not None
+        base = self.tracker.params.wheel_base
+        left, right = float(wheels[0]), float(wheels[1])
+        command = np.array((0.5 * (left + right), 0.0, (right - left) / base))
+        decision = self.guard.admit(
+            MotionRequest(
+                dt=dt,
+                pose=pose,
+                state=self._state_twist(pose),
+                command=command,
+                points_world=points,
+                latency=latency,
+            )
+        )
+        kept = np.asarray(decision.command, dtype=np.float64).reshape(3)
+        if kept[0] == command[0] and kept[2] == command[2]:
+            return (left, right), False
+        half = 0.5 * float(kept[2]) * base
+        out = (float(kept[0]) - half, float(kept[0]) + half)
+        self.tracker.commanded(*out)
+        return out, True
+
+    def _admit_velocity(
+        self,
+        pose: Pose,
+        velocity: FloatArray,
+        intent: FloatArray,
+        points: FloatArray,
+        latency: float,
+        dt: float,
+    ) -> tuple[FloatArray, FloatArray, bool]:
+        """The guard's last word on a holonomic base's velocity (odometry frame, (2,) m/s)
+        and the heading turn towards ``intent`` (2,) this period, checked together as a
+        holonomic twist; (velocity, intent, whether they were cut)."""
+        assert self.guard is not None
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        vx, vy = float(velocity[0]), float(velocity[1])
+        ix, iy = float(intent[0]), float(intent[1])
+        turn = 0.0 if math.hypot(ix, iy) <= 1e-9 else math.remainder(math.atan2(iy, ix) - pose[2], math.tau)
+        command = np.array((c * vx + s * vy, -s * vx + c * vy, turn / dt))
+        decision = self.guard.admit(
+            MotionRequest(
+                dt=dt,
+                pose=pose,
+                state=self._state_twist(pose),
+                command=command,
+                points_world=points,
+                latency=latency,
+                holonomic=True,
+            )
+        )
+        kept = np.asarray(decision.command, dtype=np.float64).reshape(3)
+        if kept[0] == command[0] and kept[1] == command[1] and kept[2] == command[2]:
+            return velocity, intent, False
+        heading = pose[2] + float(kept[2]) * dt
+        turned = (
+            np.array((math.cos(heading), math.sin(heading))) if kept[2] != 0.0 else np.zeros(2)
+        )
+        world = np.array((c * kept[0] - s * kept[1], s * kept[0] + c * kept[1]))
+        return world, turned, True
 
 
 def _turned_towards(intent: FloatArray, heading: float, max_turn: float) -> FloatArray:

@@ -145,6 +145,8 @@ class PointMassRobot:
         self._step = math.inf
         self._segment, self._segment_left = 0, math.inf
         self._heading: float | None = None
+        self._omega = 0.0  # rad/s: the heading's rate (with a drive)
+        self._omega_command = 0.0
 
     def pose(self) -> Pose:
         return (self._x, self._y, self._theta)
@@ -153,7 +155,7 @@ class PointMassRobot:
         return self.pose()
 
     def velocity(self) -> tuple[float, float, float]:
-        return (self._v[0], self._v[1], 0.0)
+        return (self._v[0], self._v[1], self._omega)
 
     def drive_velocity(
         self,
@@ -170,6 +172,9 @@ class PointMassRobot:
         self._segment, self._segment_left = 0, self._step
         ix, iy = float(intent[0]), float(intent[1])
         self._heading = math.atan2(iy, ix) if math.hypot(ix, iy) > 1e-6 else None
+        # with a drive the heading turns towards the intent over this profile's time
+        turn = 0.0 if self._heading is None else wrap_angle(self._heading - self._theta)
+        self._omega_command = turn / (len(path) * self._step)
 
     def drive(self, left: float, right: float) -> None:
         """Wheel speeds mean nothing to a mass point: only a stop (0, 0) is accepted."""
@@ -184,6 +189,7 @@ class PointMassRobot:
         self._profile = np.zeros((1, 2))
         self._step = math.inf
         self._segment, self._segment_left = 0, math.inf
+        self._omega_command = 0.0
         if self.drive_limits is None:
             self._v = (0.0, 0.0)
 
@@ -191,12 +197,12 @@ class PointMassRobot:
         remaining = now - self._t
         if remaining <= 1e-12:
             return
-        if self._heading is not None:
-            self._theta = self._heading
         if self.drive_limits is not None:
             self._advance_with_drive(remaining, self.drive_limits)
             self._t = now
             return
+        if self._heading is not None:
+            self._theta = self._heading
         path = self._profile
         last = len(path) - 1
         k = self._segment
@@ -247,16 +253,17 @@ class PointMassRobot:
         path = self._profile
         last = len(path) - 1
         k, left = self._segment, self._segment_left
-        vx, vy = self._v
+        vx, vy, omega = self._v[0], self._v[1], self._omega
         t = self._t
         rows: list[tuple[float, float, float, float, float, float]] = []
         while remaining > 1e-12:
             h = min(DRIVE_STEP, remaining, left) if left > 1e-12 else min(DRIVE_STEP, remaining)
-            command = (float(path[k, 0]), float(path[k, 1]), 0.0)
-            nx, ny, _ = respond((vx, vy, 0.0), command, h, limits)
+            command = (float(path[k, 0]), float(path[k, 1]), self._omega_command)
+            nx, ny, nw = respond((vx, vy, omega), command, h, limits)
             self._x += 0.5 * (vx + nx) * h
             self._y += 0.5 * (vy + ny) * h
-            vx, vy = nx, ny
+            self._theta = wrap_angle(self._theta + 0.5 * (omega + nw) * h)
+            vx, vy, omega = nx, ny, nw
             t += h
             remaining -= h
             left -= h
@@ -268,6 +275,7 @@ class PointMassRobot:
             left = math.inf
         self._segment, self._segment_left = k, left
         self._v = (vx, vy)
+        self._omega = omega
         if self.log is not None and rows:
             self.log.append(np.array(rows, dtype=np.float64))
 
