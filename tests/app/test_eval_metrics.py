@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -85,3 +86,21 @@ def test_aggregates_group_rows_and_count_rates():
     groups = {e["controller"]: e for e in aggregate(rows)}
     assert groups["a"]["n"] == 2 and groups["a"]["success"] == 0.5
     assert groups["b"]["collision"] == 0.0
+
+
+def test_the_wheelchair_is_evaluated_as_its_rectangle_on_a_differential_drive():
+    # issue 14 §8: the evaluation's chair was a 0.33 m disc on a holonomic point mass
+    from avoidance.safety import load_profile
+    from wallguard.runtime.guarding import footprint_clearances
+
+    chair = RobotDefaults(radius=0.33, speed=0.8, max_speed=1.5, goal_tolerance=0.2)
+    params = {"door": 0.9, "door_offset": 0.3}
+    scene = generate("doorway", np.random.default_rng(0), params, chair, 0.05)
+    scene = replace(scene, duration=6.0)
+    out = run_one(scene, controller_spec("wallguard"), "path", 0, profile="wheelchair")
+    assert out.robot == "diffdrive"
+    rows = out.trajectory
+    rectangle = footprint_clearances(scene, load_profile("wheelchair"), rows[:, 1:4], rows[:, 0])
+    np.testing.assert_allclose(rows[:, 9], rectangle, atol=1e-12)
+    assert out.metrics["min_clearance_m"] == pytest.approx(float(rectangle.min()))
+    assert np.ptp(rows[:, 3]) > 0.0  # the base turned (a point mass's heading is the command's)
