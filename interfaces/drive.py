@@ -105,10 +105,12 @@ def respond(state: Twist, command: Twist, h: float, limits: DriveLimits) -> Twis
     if change > 0.0:
         before = math.hypot(state[0], state[1])
         after = math.hypot(state[0] + dx, state[1] + dy)
-        a = limits.max_acceleration if after > before else limits.max_deceleration
-        scale = min(scale, a * h / change)
-    if dw != 0.0:
-        scale = min(scale, limits.max_yaw_acceleration * h / abs(dw))
+        most = (limits.max_acceleration if after > before else limits.max_deceleration) * h
+        if change > most:
+            scale = most / change
+    turn = limits.max_yaw_acceleration * h
+    if abs(dw) > turn:
+        scale = min(scale, turn / abs(dw))
     return (state[0] + scale * dx, state[1] + scale * dy, state[2] + scale * dw)
 
 
