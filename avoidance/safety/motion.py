@@ -63,7 +63,7 @@ HORIZON = 8.0
 AT_REST = 1e-4
 #: Metres: slack values are capped here (a point that far beyond its requirement along
 #: the whole path cannot bind; the compiled kernel skips such points).
-SLACK_CAP = 1.0
+SLACK_CAP = 0.3
 
 
 @dataclass(frozen=True, slots=True)

@@ -9,7 +9,10 @@ and the rest are checked segment by segment. The reference is the numpy code of
 :class:`~avoidance.safety.motion.MotionCheck` with ``compiled=False``
 (``tests/avoidance/test_safety_motion.py`` checks both agree).
 
-Compiled once per machine and cached beside this file; imported on first use.
+Compiled once per machine and cached beside this file; imported on first use. Every
+constant the kernels read comes in ``params`` (:func:`pack`): numba's cache keeps the
+values of module globals from the time it compiled, and would not see a change made to
+them in another file.
 """
 
 from __future__ import annotations
@@ -45,10 +48,10 @@ FloatArray = npt.NDArray[np.float64]
     K_STEP,
     K_HORIZON,
     K_HOLONOMIC,
-) = range(17)
-N_PARAMS = 17
-#: The most checked poses one path keeps (HORIZON / DRIVE_STEP steps, plus the start).
-MAX_POSES = int(HORIZON / DRIVE_STEP) + 2
+    K_AT_REST,
+    K_SLACK_CAP,
+) = range(19)
+N_PARAMS = 19
 
 
 def pack(
@@ -76,6 +79,8 @@ def pack(
     p[K_STEP] = DRIVE_STEP
     p[K_HORIZON] = HORIZON
     p[K_HOLONOMIC] = 1.0 if holonomic else 0.0
+    p[K_AT_REST] = AT_REST
+    p[K_SLACK_CAP] = SLACK_CAP
     return p
 
 
@@ -125,7 +130,7 @@ def predict(
     poses: FloatArray,
     gaps: FloatArray,
 ) -> tuple[int, bool]:
-    """Fill ``poses`` (MAX_POSES, 3) and ``gaps`` (MAX_POSES,) with the checked poses;
+    """Fill ``poses`` (K, 3) and ``gaps`` (K,) with the checked poses (K = horizon / step + 2);
     (how many, whether the drive stopped within the horizon)."""
     step, spacing, sweep = params[K_STEP], params[K_SPACING], params[K_SWEEP]
     x, y, th = 0.0, 0.0, 0.0
@@ -163,7 +168,9 @@ def predict(
         s0, s1, s2 = n0, n1, n2
         t += h
         at_rest = (
-            t >= hold - 1e-12 and math.hypot(s0, s1) < AT_REST and abs(s2) < AT_REST
+            t >= hold - 1e-12
+            and math.hypot(s0, s1) < params[K_AT_REST]
+            and abs(s2) < params[K_AT_REST]
         )
         if moved >= 0.5 * spacing or at_rest:
             poses[n, 0], poses[n, 1], poses[n, 2] = x, y, th
@@ -186,39 +193,59 @@ def slack_one(
     poses: FloatArray,
     gaps: FloatArray,
     previous: FloatArray,
+    last: FloatArray,
+    since: FloatArray,
     active: npt.NDArray[np.int64],
 ) -> float:
     """The slack of one command (see ``MotionCheck.slack``); ``start`` (P,) holds each
-    point's boundary distance now, the other arrays are work space."""
+    point's boundary distance now, the other arrays are work space. A point is measured
+    again only when the footprint's motion since its last measurement could have brought
+    it below the least value found so far, so the result is never above the reference's
+    and admits only what the reference admits (equal, but for the rare segment whose
+    first end was bounded rather than measured: then it is lower)."""
     n, stopped = predict(params, state, command, hold, poses, gaps)
     if not stopped:
         return -math.inf
     n_points = points.shape[0]
+    cap = params[K_SLACK_CAP]
     if n_points == 0:
-        return SLACK_CAP
+        return cap
     margin = params[K_MARGIN]
     reach = params[K_CIRCUMRADIUS]
     length = 0.0
     for k in range(1, n):
         length += gaps[k]
-    # points the whole path cannot bring within SLACK_CAP of their requirement bind nothing
+    # points the whole path cannot bring within the slack cap of their requirement bind nothing
     m = 0
     for j in range(n_points):
         rho = math.hypot(points[j, 0], points[j, 1])
-        if rho - reach - length <= min(margin, start[j]) + SLACK_CAP:
+        if rho - reach - length <= min(margin, start[j]) + cap:
             active[m] = j
             previous[m] = start[j]
+            last[m] = start[j]
             m += 1
-    least = SLACK_CAP
+    # previous[i]: point i's distance at the last pose (exact when it was measured there,
+    # else the lower bound last - since); a point whose lower bound keeps every segment
+    # value above the least found so far is not measured (its value cannot be the least)
+    for i in range(m):
+        since[i] = 0.0
+    least = cap
     for k in range(1, n):
         x, y = poses[k, 0], poses[k, 1]
         c, s = math.cos(poses[k, 2]), math.sin(poses[k, 2])
         g = gaps[k]
         for i in range(m):
             j = active[i]
+            required = min(margin, start[j])
+            since[i] += g
+            if last[i] - since[i] - required >= least:
+                previous[i] = last[i] - since[i]
+                continue
             d = _distance(params, x, y, c, s, points[j, 0], points[j, 1])
-            value = 0.5 * (previous[i] + d - g) - min(margin, start[j])
+            value = 0.5 * (previous[i] + d - g) - required
             previous[i] = d
+            last[i] = d
+            since[i] = 0.0
             if value < least:
                 least = value
         if least < 0.0:
@@ -240,14 +267,17 @@ def slack_many(
     start = np.empty(n_points)
     for j in range(n_points):
         start[j] = _distance(params, 0.0, 0.0, 1.0, 0.0, points[j, 0], points[j, 1])
-    poses = np.empty((MAX_POSES, 3))
-    gaps = np.empty(MAX_POSES)
+    size = int(params[K_HORIZON] / params[K_STEP]) + 2
+    poses = np.empty((size, 3))
+    gaps = np.empty(size)
     previous = np.empty(n_points)
+    last = np.empty(n_points)
+    since = np.empty(n_points)
     active = np.empty(n_points, dtype=np.int64)
     for i in range(commands.shape[0]):
         out[i] = slack_one(
-            params, state, commands[i], hold, points, start, poses, gaps, previous, active
+            params, state, commands[i], hold, points, start, poses, gaps, previous, last, since, active
         )
 
 
-__all__ = ["MAX_POSES", "N_PARAMS", "pack", "predict", "slack_many", "slack_one"]
+__all__ = ["N_PARAMS", "pack", "predict", "slack_many", "slack_one"]
