@@ -415,6 +415,10 @@ class DropoffDetector:
         self._lattices: dict[tuple[Any, ...], FloorLattice] = {}
         self._size = -1
         self._scratch = np.empty(0, dtype=np.int8)
+        #: (E, 3) float64 the last frame's edge bounds: the drop-off's row in the returned
+        #: geometry, then x, y (base frame, metres); one per block of the drop-off (and
+        #: per weak block that lends it a bound).
+        self.last_edges = np.zeros((0, 3))
 
     def _buffers(self, size: int) -> None:
         if size != self._size:
@@ -475,6 +479,7 @@ class DropoffDetector:
             base frame, metres, nearest first.
         """
         p = self.params
+        self.last_edges = np.zeros((0, 3))
         lt = self.lattice(depth.shape, zmin, zmax, ray_x, ray_y, optical2base)
         self._buffers(lt.blocks[0] * lt.blocks[1])
         n = dropoff_cells(
@@ -550,6 +555,15 @@ class DropoffDetector:
         )
         out = out[keep]
         order = np.argsort(np.hypot(out[:, G_NX], out[:, G_NY]), kind="stable")
+        final = np.full(k, -1, dtype=np.int64)
+        final[np.flatnonzero(keep)[order]] = np.arange(order.size)
+        row = final[near_label]
+        mine = row >= 0
+        edges = np.empty((int(mine.sum()), 3))
+        edges[:, 0] = row[mine]
+        edges[:, 1] = near_rows[mine, D_NX]
+        edges[:, 2] = near_rows[mine, D_NY]
+        self.last_edges = edges
         return out[order]
 
 

@@ -48,13 +48,22 @@ from interfaces.obstacle import Obstacle
 from interfaces.sensor import OPTICAL2BODY, SensorDescription
 from perception import grid as grid_mod
 from perception.camera import check_depth, check_intrinsics_fit, rays_for
-from perception.clusters import CELLS, Clusters, cluster, obstacle_from_geometry
+from perception.clusters import CELLS, HMAX, HMIN, Clusters, cluster, obstacle_from_geometry
 from perception.dropoffs import DropoffDetector
 from perception.errors import FrameError
 from perception.grid import GridSpec
 from perception.ground import GroundEstimator, GroundStatus
 from perception.hazards import hazards_of
 from perception.mount import BASE_FLOOR, Plane, level_transform, stated_body2base
+from perception.outline import (
+    EMPTY_OUTLINE,
+    OUTLINE_REFINE,
+    Outline,
+    OutlineMemory,
+    depth_outline,
+    edge_polyline,
+    points_outline,
+)
 from perception.params import PerceptionParams
 from perception.scan import scan_points
 from perception.tracking import Tracker
@@ -124,6 +133,9 @@ class PerceptionResult:
         dropoffs: ids of the obstacles that are drop-off edges (confirmed drop-off
             tracks, :mod:`perception.dropoffs`; ids from :data:`DROPOFF_ID_OFFSET`).
         dropoff_detections: this frame's drop-off detections before tracking.
+        outline: the measured points that bound the confirmed obstacles, drop-offs and
+            hazards, and those remembered out of view (:mod:`perception.outline`), base
+            frame: what a braking rule for a footprint of any shape needs.
     """
 
     obstacles: tuple[Obstacle, ...]
@@ -141,6 +153,7 @@ class PerceptionResult:
     hazards: tuple[Obstacle, ...] = ()
     dropoffs: tuple[int, ...] = ()
     dropoff_detections: tuple[Obstacle, ...] = ()
+    outline: Outline = EMPTY_OUTLINE
 
     @property
     def detections(self) -> tuple[Obstacle, ...]:
@@ -264,6 +277,8 @@ class Pipeline:
         self.dropoff_tracker = Tracker(
             replace(self.params.tracking, accel_sigma=1e-3, initial_velocity_sigma=1e-3)
         )
+        self.outline_memory = OutlineMemory(self.params.tracking.memory_s)
+        self._outline_slot = np.zeros(0, dtype=np.int32)
         self._dropoffs: DropoffDetector | None = None
         if sensor.kind == "depth" and self.params.dropoffs.enabled:
             self._dropoffs = DropoffDetector(self.params.dropoffs)
@@ -284,6 +299,7 @@ class Pipeline:
             self._ground.reset()
         self.tracker.reset()
         self.dropoff_tracker.reset()
+        self.outline_memory.reset()
 
     # -- public ------------------------------------------------------------------------
 
@@ -369,6 +385,7 @@ class Pipeline:
         lazy: _LazyPoints,
         view: View | None,
         dropoff_geometry: npt.NDArray[np.float64] | None = None,
+        measured: tuple[npt.NDArray[np.float64], npt.NDArray[np.int32]] | None = None,
     ) -> PerceptionResult:
         timestamp = float(frame.timestamp)
         obstacles = self.tracker.update_geometry(clusters.geometry, timestamp, base_motion, view)
@@ -396,6 +413,10 @@ class Pipeline:
             dropoff_geometry,
             dropoff_tracks,
         )
+        outline = self._outline(
+            clusters, measured, tracks, dropoff_tracks, hazards, dropoff_geometry, view,
+            timestamp, base_motion,
+        )  # fmt: skip
         marks.append(time.perf_counter_ns())
         timings = {name: (marks[i + 1] - marks[i]) * 1e-9 for i, name in enumerate(STAGES)}
         timings["total"] = (marks[-1] - marks[0]) * 1e-9
@@ -415,6 +436,89 @@ class Pipeline:
             hazards=hazards,
             dropoffs=tuple(DROPOFF_ID_OFFSET + o.id for o in dropoff_tracks),
             dropoff_detections=_dropoff_obstacles(dropoff_geometry),
+            outline=outline,
+        )
+
+    def _outline(
+        self,
+        clusters: Clusters,
+        measured: tuple[npt.NDArray[np.float64], npt.NDArray[np.int32]] | None,
+        tracks: tuple[Obstacle, ...],
+        dropoff_tracks: tuple[Obstacle, ...],
+        hazards: tuple[Obstacle, ...],
+        dropoff_geometry: npt.NDArray[np.float64] | None,
+        view: View | None,
+        t: float,
+        base_motion: tuple[float, float, float] | None,
+    ) -> Outline:
+        """This frame's :class:`~perception.outline.Outline` (see :mod:`perception.outline`):
+        the measured points of confirmed tracks, drop-offs and hazards, and the remembered
+        ones of the confirmed tracks; the memory updated."""
+        memory = self.outline_memory
+        memory.move(base_motion)
+        alive = np.concatenate(
+            [self.tracker.track_ids, DROPOFF_ID_OFFSET + self.dropoff_tracker.track_ids]
+        )
+        memory.forget(view, t, alive)
+        n_det = clusters.geometry.shape[0]
+        hazard_ids = np.array([h.id for h in hazards], dtype=np.int64)
+        points: list[npt.NDArray[np.float64]] = []
+        owners: list[npt.NDArray[np.int64]] = []
+        lows: list[npt.NDArray[np.float64]] = []
+        highs: list[npt.NDArray[np.float64]] = []
+        if measured is not None and len(measured[0]) and n_det:
+            xy, det = measured
+            det_ids = self.tracker.detection_ids
+            confirmed = np.isin(det_ids, np.array([o.id for o in tracks], dtype=np.int64))
+            owner_of = np.where(confirmed, det_ids, -2)
+            # a hazard not confirmed yet (a confirmed track's detection can be one too when
+            # the track reports a remembered nearest point: it stays the track's)
+            flagged = hazard_ids[hazard_ids < n_det]
+            owner_of[flagged] = np.maximum(owner_of[flagged], -1)
+            owner = owner_of[det]
+            take = owner >= -1
+            points.append(xy[take])
+            owners.append(owner[take])
+            lows.append(clusters.table[det[take], HMIN])
+            highs.append(clusters.table[det[take], HMAX])
+        edges = self._dropoffs.last_edges if self._dropoffs is not None else None
+        if dropoff_geometry is not None and len(dropoff_geometry) and edges is not None:
+            det_ids = self.dropoff_tracker.detection_ids
+            shown = {o.id for o in dropoff_tracks}  # the drop-off tracker's own ids
+            flagged = set((hazard_ids[hazard_ids >= n_det] - n_det).tolist())
+            for j in range(len(dropoff_geometry)):
+                if j < len(det_ids) and int(det_ids[j]) in shown:
+                    who = DROPOFF_ID_OFFSET + int(det_ids[j])
+                elif j in flagged:
+                    who = -1
+                else:
+                    continue
+                line = edge_polyline(edges[edges[:, 0] == j, 1:3])
+                points.append(line)
+                owners.append(np.full(len(line), who, dtype=np.int64))
+                lows.append(np.zeros(len(line)))
+                highs.append(np.zeros(len(line)))
+        shown_ids = np.array(
+            [o.id for o in tracks] + [DROPOFF_ID_OFFSET + o.id for o in dropoff_tracks],
+            dtype=np.int64,
+        )
+        old_xy, old_owner = memory.of(shown_ids)
+        if points:
+            now_xy = np.concatenate(points)
+            now_owner = np.concatenate(owners)
+            mine = now_owner >= 0
+            memory.add(
+                now_owner[mine], now_xy[mine], np.concatenate(lows)[mine],
+                np.concatenate(highs)[mine], t,
+            )  # fmt: skip
+        else:
+            now_xy, now_owner = np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
+        if not len(now_xy) and not len(old_xy):
+            return EMPTY_OUTLINE
+        remembered = np.zeros(len(now_xy) + len(old_xy), dtype=bool)
+        remembered[len(now_xy) :] = True
+        return Outline(
+            np.concatenate([now_xy, old_xy]), np.concatenate([now_owner, old_owner]), remembered
         )
 
     def _bin_buffers(
@@ -520,6 +624,7 @@ class Pipeline:
             dropoff_geometry = self._dropoffs.detect(
                 view, inv_scale, zmin, zmax, rays.ray_x, rays.ray_y, m
             )
+        measured = self._depth_measured(view, keys_img, clusters, inv_scale, rays, m, spec)
         marks.append(time.perf_counter_ns())
 
         def compute() -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int32]]:
@@ -550,7 +655,38 @@ class Pipeline:
             _LazyPoints(compute),
             geo.view,
             dropoff_geometry,
+            measured,
         )
+
+    def _depth_measured(
+        self,
+        view: npt.NDArray[Any],
+        keys_img: npt.NDArray[np.int32],
+        clusters: Clusters,
+        inv_scale: float,
+        rays: Any,
+        m: npt.NDArray[np.float32],
+        spec: GridSpec,
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int32]] | None:
+        """The clusters' measured points on the outline grid (:func:`depth_outline`):
+        (K, 2) base frame and (K,) detection index; None without clusters."""
+        if len(clusters) == 0:
+            return None
+        r = OUTLINE_REFINE
+        nfx, nfy = spec.nx * r, spec.ny * r
+        if self._outline_slot.shape != (nfx * nfy,):
+            self._outline_slot = np.full(nfx * nfy, -1, dtype=np.int32)
+        cap = max(1024, int(clusters.table[:, CELLS].sum()) * r * r)
+        xy = self._buffer("outline_xy", (max(cap, 65536),), np.float64)
+        out_xy = xy[: 2 * (len(xy) // 2)].reshape(-1, 2)
+        det = self._buffer("outline_det", (len(out_xy),), np.int32)
+        d2 = self._buffer("outline_d2", (len(out_xy),), np.float32)
+        key = self._buffer("outline_key", (len(out_xy),), np.int32)
+        n = depth_outline(
+            view, keys_img, clusters.cell_detection(), inv_scale, rays.ray_x, rays.ray_y, m,
+            spec.x0, spec.y0, r / spec.cell, nfx, nfy, self._outline_slot, out_xy, det, d2, key,
+        )  # fmt: skip
+        return out_xy[:n].copy(), det[:n].copy()
 
     def _depth_geometry(self, plane: Plane | None, status: GroundStatus, rays: Any) -> _Geometry:
         """The transform, grid and band of a floor plane (cached: the plane is kept for
@@ -735,6 +871,16 @@ class Pipeline:
             pts = (p @ m[:, :3].T + m[:, 3]).astype(np.float32)
             return pts, _labels_of_keys(point_keys[valid], clusters)
 
+        measured = None
+        if len(clusters):
+            inside = point_keys >= 0
+            label = clusters.cell_detection()[point_keys[inside]]
+            obstacle = label >= 0
+            if obstacle.any():
+                p = np.asarray(points, dtype=np.float64)[inside][obstacle]
+                xy = p @ m[:2, :3].T + m[:2, 3]
+                measured = points_outline(xy, label[obstacle], spec.cell / OUTLINE_REFINE)
+
         return self._finish(
             frame,
             clusters,
@@ -747,6 +893,8 @@ class Pipeline:
             int(n),
             _LazyPoints(compute),
             view,
+            None,
+            measured,
         )
 
     # -- scans -------------------------------------------------------------------------

@@ -259,6 +259,18 @@ class Tracker:
         self._remembered = np.zeros(0, dtype=bool)  # out of view and kept this frame
         self._t: float | None = None
         self._shown_remembered: tuple[int, ...] = ()
+        self._detection_ids = np.zeros(0, dtype=np.int64)
+
+    @property
+    def detection_ids(self) -> npt.NDArray[np.int64]:
+        """(D,) int64 the id of the track each detection of the last update went to (the
+        matched track, or the track it started), in the detections' order."""
+        return self._detection_ids
+
+    @property
+    def track_ids(self) -> npt.NDArray[np.int64]:
+        """(T,) int64 the ids of the tracks alive, tentative and confirmed."""
+        return self._ids
 
     @property
     def n_tracks(self) -> int:
@@ -329,6 +341,7 @@ class Tracker:
         n_det = geometry.shape[0]
         rows = cols = np.zeros(0, dtype=np.int64)
         memory = view is not None and prm.memory_s > 0
+        assigned = np.full(n_det, -1, dtype=np.int64)
         if self.n_tracks:
             before = self._x[:, :2].copy()
             cost = _predict_cost(
@@ -342,6 +355,7 @@ class Tracker:
                 rows, cols = rows[keep], cols[keep]
             hit = np.zeros(self.n_tracks, dtype=bool)
             hit[rows] = True
+            assigned[cols] = self._ids[rows]
             held = self._out_of_view(hit, view)
             alive = _correct(
                 self._x,
@@ -388,7 +402,10 @@ class Tracker:
         if cols.size < n_det:
             new = np.ones(n_det, dtype=bool)
             new[cols] = False
+            first = self._next_id
             self._start(geometry[new], t)
+            assigned[new] = np.arange(first, self._next_id)
+        self._detection_ids = assigned
         if memory:
             self._remember_seen(t)
 

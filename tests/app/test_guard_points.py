@@ -4,6 +4,7 @@ measured points, against the footprint, decimated, bounded in number."""
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -97,3 +98,122 @@ def test_nearest_first_keeps_the_nearest_within_reach_and_at_most_the_bound():
     assert few.distances.max() <= 0.5 and len(few.points) == int((gaps <= 0.5).sum())
     bad = np.array([[np.nan, 0.0], [1.0, 0.0]])
     assert len(nearest_first(bad, pose, CHAIR.footprint).points) == 1
+
+
+# -- the depth pipeline ------------------------------------------------------------------
+
+
+def perceive_still(scene: Scene, frames: int = 3, **options):
+    """The depth source at the origin for a few frames (the track confirmed)."""
+    from wallguard.runtime.perceivers import depth_obstacle_source
+
+    source = depth_obstacle_source(scene, "realsense-d435", noise=False, **options)
+    for k in range(frames):
+        nearest, _ = source((k / 30.0), (0.0, 0.0, 0.0))
+    return source, nearest
+
+
+def test_a_wall_seen_at_an_angle_gives_its_point_nearest_the_chairs_front_corner():
+    wall = BoxObstacle(center=(1.5, -0.9), size=(5.0, 0.1), yaw=0.9, height=1.0)
+    scene = Scene(robot=RobotSpec(), obstacles=(wall,))
+    source, nearest = perceive_still(scene, footprint=CHAIR.footprint)
+    points = source.last_guard_points_world
+    assert points is not None
+    pose = (0.0, 0.0, 0.0)
+    # the wall's face in the camera's view (within 43 degrees of the heading), every mm
+    from wallguard.runtime.guard_points import box_outline
+
+    exact = box_outline(wall.center, wall.size, wall.yaw, 0.001)
+    exact = exact[np.abs(np.arctan2(exact[:, 1], exact[:, 0])) < math.radians(43.0)]
+    gaps = CHAIR.footprint.signed_distance(pose, exact)
+    corner_nearest = exact[np.argmin(gaps)]  # beside the front right corner
+    # X_o (nearest the axle) is elsewhere on the wall; the guard's points hold both
+    assert float(np.hypot(*(nearest[0] - corner_nearest))) > 0.1
+    assert np.hypot(*(points - corner_nearest).T).min() < 0.01
+    assert np.hypot(*(points - nearest[0]).T).min() < 1e-9
+    got = CHAIR.footprint.signed_distance(pose, points)
+    assert got[0] == pytest.approx(gaps.min(), abs=0.01)
+    assert np.all(np.diff(got) >= -1e-12)  # nearest to the footprint first
+    assert len(source.log.obstacles[-1]) == 1  # one track: the wall
+
+
+def test_every_measured_point_is_within_the_decimation_bound_and_the_count_holds():
+    from scipy.spatial import cKDTree
+
+    from perception.outline import OUTLINE_REFINE
+    from wallguard.runtime.frame_sources import SceneCamera
+    from wallguard.runtime.perceivers import PipelinePerceiver
+
+    wall = BoxObstacle(center=(1.5, -0.9), size=(5.0, 0.1), yaw=0.9, height=1.0)
+    scene = Scene(robot=RobotSpec(), obstacles=(wall,))
+    camera = SceneCamera(scene, "realsense-d435", noise=False)
+    perceiver = PipelinePerceiver.for_sensor(camera.sensor, footprint=CHAIR.footprint)
+    pose = (0.0, 0.0, 0.0)
+    for k in range(3):
+        perceived = perceiver.perceive(camera.frame(pose, k / 30.0, index=k), pose)
+    result = perceived.raw
+    measured = result.points_base[result.point_labels >= 0][:, :2].astype(np.float64)
+    assert len(measured) > 10_000
+    points = perceived.guard_points_world
+    bound = math.sqrt(2.0) * perceiver.pipeline.params.voxel_size / OUTLINE_REFINE
+    assert cKDTree(points).query(measured)[0].max() <= bound + 1e-3  # float32 pixels
+    assert len(points) < len(measured) / 10
+    # the bound on the count keeps the nearest
+    few = PipelinePerceiver(
+        perceiver.pipeline, footprint=CHAIR.footprint, guard_params=GuardPointParams(max_points=40)
+    )
+    limited = few.perceive(camera.frame(pose, 0.1, index=3), pose).guard_points_world
+    assert len(limited) == 40
+    all_gaps = np.sort(CHAIR.footprint.signed_distance(pose, points))
+    assert CHAIR.footprint.signed_distance(pose, limited).max() <= all_gaps[39] + 0.01
+
+
+def test_the_wall_beside_the_chair_is_remembered_out_of_view_as_it_drives_along():
+    from wallguard.runtime.perceivers import depth_obstacle_source
+
+    wall = BoxObstacle(center=(3.0, 0.9), size=(8.0, 0.1), height=1.0)
+    scene = Scene(robot=RobotSpec(), obstacles=(wall,))
+    source = depth_obstacle_source(
+        scene, "realsense-d435", noise=False, width=320, height=240, footprint=CHAIR.footprint
+    )
+    for k in range(31):  # 1.5 m along the wall at 1.5 m/s
+        x = 0.05 * k
+        source(k / 30.0, (x, 0.0, 0.0))
+    points = source.last_guard_points_world
+    assert len(source.perceiver.pipeline.outline_memory) > 0
+    # beside the chair (x + 0.25, out of the camera's view) the wall's face is a guard point
+    beside = np.array([x + 0.25, 0.85])
+    assert np.hypot(*(points - beside).T).min() < 0.03
+    gaps = CHAIR.footprint.signed_distance((x, 0.0, 0.0), points)
+    assert gaps.min() == pytest.approx(0.85 - 0.33, abs=0.03)
+
+
+def test_a_drop_offs_edge_is_among_the_guard_points_every_two_centimetres():
+    from scipy.spatial import cKDTree
+
+    from perception.outline import EDGE_JOIN
+    from perception.pipeline import DROPOFF_ID_OFFSET
+
+    step = Dropoff(center=(2.5, 0.0), size=(1.0, 6.0), depth=0.3, yaw=0.4)
+    scene = Scene(robot=RobotSpec(), dropoffs=(step,))
+    source, _ = perceive_still(scene, frames=4, footprint=CHAIR.footprint)
+    points = source.last_guard_points_world
+    assert any(o.id >= DROPOFF_ID_OFFSET for o in source.log.obstacles[-1])
+    bounds = source.perceiver.pipeline._dropoffs.last_edges[:, 1:3]  # base = world here
+    # the measured edge bounds (one per image block; blocks past the edge bound it from
+    # beyond, inside the opening): the nearest on the robot's side of the true edge
+    # (x = -0.5 in the opening's frame), none earlier than 25 cm, over a metre and more
+    c, s = math.cos(0.4), math.sin(0.4)
+    local_x = c * (bounds[:, 0] - 2.5) + s * bounds[:, 1]
+    along = -s * (bounds[:, 0] - 2.5) + c * bounds[:, 1]
+    nearest = int(np.argmin(np.hypot(bounds[:, 0], bounds[:, 1])))
+    assert local_x[nearest] <= -0.5 + 1e-6 and local_x.min() > -0.5 - 0.25
+    assert along.max() - along.min() > 1.0
+    # joined in order of bearing, every 2 cm: each point of the chain is within 1 cm of one
+    chain = bounds[np.argsort(np.arctan2(bounds[:, 1], bounds[:, 0]))]
+    tree = cKDTree(points)
+    for a, b in itertools.pairwise(chain):
+        if np.hypot(*(b - a)) > EDGE_JOIN:
+            continue
+        t = np.linspace(0.0, 1.0, 50)[:, None]
+        assert tree.query(a + t * (b - a))[0].max() <= 0.01 + 1e-9

@@ -58,19 +58,36 @@ def relative_motion(previous: Pose, current: Pose) -> tuple[float, float, float]
 class PipelinePerceiver:
     """``perception.Pipeline`` in the loop (see the module docstring).
 
+    ``Perceived.guard_points_world``: every confirmed track's measured points, those
+    remembered out of view, the drop-off edges, the hazards and every obstacle's X_o,
+    within reach of ``footprint``, nearest first
+    (:func:`wallguard.runtime.guard_points.perceived_points`).
+
     Args:
         pipeline: a ``perception.Pipeline`` for the source's sensor.
+        footprint: the robot's footprint (``avoidance.footprint.Footprint``) the guard's
+            points are ranged and ordered from; None: from the rotation centre.
+        guard_params: ``wallguard.runtime.guard_points.GuardPointParams`` (None: defaults).
     """
 
-    def __init__(self, pipeline: Any) -> None:
+    def __init__(self, pipeline: Any, *, footprint: Any = None, guard_params: Any = None) -> None:
         self.pipeline = pipeline
+        self.footprint = footprint
+        self.guard_params = guard_params
         self._previous_pose: Pose | None = None
 
     @classmethod
-    def for_sensor(cls, sensor: SensorDescription, params: Any = None) -> PipelinePerceiver:
+    def for_sensor(
+        cls,
+        sensor: SensorDescription,
+        params: Any = None,
+        *,
+        footprint: Any = None,
+        guard_params: Any = None,
+    ) -> PipelinePerceiver:
         from perception.pipeline import Pipeline
 
-        return cls(Pipeline(sensor, params))
+        return cls(Pipeline(sensor, params), footprint=footprint, guard_params=guard_params)
 
     def reset(self) -> None:
         self.pipeline.reset()
@@ -106,13 +123,18 @@ class PipelinePerceiver:
             if hazards
             else np.zeros((0, 2))
         )
+        from wallguard.runtime.guard_points import perceived_points
+
+        velocities_world = rotate_to_world(pose[2], velocities_base)
+        guard = perceived_points(result, pose, self.footprint, self.guard_params, velocities_world)
         return Perceived(
             obstacles=obstacles,
-            velocities_world=rotate_to_world(pose[2], velocities_base),
+            velocities_world=velocities_world,
             timings=dict(result.timings),
             raw=result,
             remembered=frozenset(getattr(result, "remembered", ())),
             hazards_world=hazards_world,
+            guard_points_world=guard.points,
         )
 
 
@@ -127,13 +149,23 @@ class MultiSensorPerceiver:
     """
 
     def __init__(
-        self, params: Any = None, *, max_age: float = 0.5, id_stride: int = 100_000
+        self,
+        params: Any = None,
+        *,
+        max_age: float = 0.5,
+        id_stride: int = 100_000,
+        footprint: Any = None,
+        guard_params: Any = None,
     ) -> None:
         self.params = params
         self.max_age = max_age
         self.id_stride = id_stride
+        self.footprint = footprint
+        self.guard_params = guard_params
         self._perceivers: dict[str, PipelinePerceiver] = {}
         self._latest: dict[str, tuple[float, Pose, tuple[Obstacle, ...], FloatArray]] = {}
+        #: each sensor's last guard points (odometry frame: they need no moving)
+        self._guard: dict[str, FloatArray] = {}
 
     @staticmethod
     def key(sensor: SensorDescription) -> str:
@@ -143,7 +175,9 @@ class MultiSensorPerceiver:
         key = self.key(frame.sensor)
         perceiver = self._perceivers.get(key)
         if perceiver is None:
-            perceiver = PipelinePerceiver.for_sensor(frame.sensor, self.params)
+            perceiver = PipelinePerceiver.for_sensor(
+                frame.sensor, self.params, footprint=self.footprint, guard_params=self.guard_params
+            )
             self._perceivers[key] = perceiver
         number = list(self._perceivers).index(key)
         result = perceiver.perceive(frame, pose)
@@ -151,11 +185,22 @@ class MultiSensorPerceiver:
         self._latest[key] = (frame.timestamp, pose, mine, result.velocities_world)
         obstacles: list[Obstacle] = list(mine)
         velocities = [result.velocities_world]
+        own = result.guard_points_world
+        self._guard[key] = np.zeros((0, 2)) if own is None else own
+        guard = [self._guard[key]]
         for other, (stamp, seen_at, theirs, their_velocities) in self._latest.items():
-            if other == key or not (0.0 <= frame.timestamp - stamp <= self.max_age) or not theirs:
+            if other == key or not (0.0 <= frame.timestamp - stamp <= self.max_age):
+                continue
+            guard.append(self._guard.get(other, np.zeros((0, 2))))
+            if not theirs:
                 continue
             obstacles.extend(_moved_between(o, seen_at, pose) for o in theirs)
             velocities.append(their_velocities)
+        from wallguard.runtime.guard_points import nearest_first
+
+        guard_points = nearest_first(
+            np.concatenate(guard), pose, self.footprint, self.guard_params
+        ).points
         return Perceived(
             obstacles=tuple(obstacles),
             velocities_world=np.concatenate(velocities).reshape(-1, 2),
@@ -163,6 +208,7 @@ class MultiSensorPerceiver:
             raw=result.raw,
             # this sensor's remembered tracks (the others' are held from their last frame)
             remembered=frozenset(number * self.id_stride + i for i in result.remembered),
+            guard_points_world=guard_points,
         )
 
 
@@ -575,8 +621,12 @@ class TruthPerceiver:
         ]
         obstacles = tuple(t.obstacle for t in chosen)
         velocities_base = np.array([o.velocity for o in obstacles], dtype=np.float64).reshape(-1, 2)
+        # the ground truth of a recording holds one exact point per obstacle: its X_o
+        nearest = np.array([o.nearest for o in obstacles], dtype=np.float64).reshape(-1, 2)
         return Perceived(
-            obstacles=obstacles, velocities_world=rotate_to_world(pose[2], velocities_base)
+            obstacles=obstacles,
+            velocities_world=rotate_to_world(pose[2], velocities_base),
+            guard_points_world=base_to_world(pose, nearest),
         )
 
 
@@ -605,6 +655,8 @@ class DepthObstacleSource:
     Call it as ``source(t, (x, y, theta))``; it returns ``(positions (P, 2), velocities
     (P, 2))``, world frame, metres and m/s: the tracked obstacles' nearest points and
     velocities rotated by the robot heading and moved to the robot position.
+    :attr:`last_guard_points_world` holds that call's guard points ((N, 2) world frame:
+    ``Perceived.guard_points_world`` of :class:`PipelinePerceiver`).
     """
 
     def __init__(self, renderer: Any, perceiver: PipelinePerceiver) -> None:
@@ -612,6 +664,7 @@ class DepthObstacleSource:
         self.perceiver = perceiver
         self.log = DepthSourceLog()
         self._index = 0
+        self.last_guard_points_world: FloatArray | None = None
 
     def __call__(self, t: float, pose: Pose) -> tuple[FloatArray, FloatArray]:
         import time
@@ -630,6 +683,7 @@ class DepthObstacleSource:
         self.log.obstacles.append(tuple(perceived.obstacles))
         self.log.timings.append(dict(perceived.timings))
         self.log.render_s.append(rendered - started)
+        self.last_guard_points_world = perceived.guard_points_world
         return base_to_world(pose, nearest), perceived.velocities_world
 
 
@@ -642,6 +696,7 @@ def depth_obstacle_source(
     height: int | None = None,
     noise: bool = True,
     seed: int = 0,
+    footprint: Any = None,
 ) -> DepthObstacleSource:
     """An obstacle source that renders ``sensor`` at the robot's pose and perceives it.
 
@@ -651,11 +706,15 @@ def depth_obstacle_source(
         perception_params: ``perception.PerceptionParams`` (default: its defaults).
         width, height: render at this resolution (intrinsics scaled), e.g. 320 x 240.
         noise: apply the preset's noise model (seeded by ``seed``).
+        footprint: the robot's footprint the guard's points are ranged from (None: the
+            rotation centre).
     """
     from wallguard.runtime.frame_sources import SceneCamera
 
     renderer = SceneCamera(scene, sensor, width=width, height=height, noise=noise, seed=seed)
-    perceiver = PipelinePerceiver.for_sensor(renderer.sensor, perception_params)
+    perceiver = PipelinePerceiver.for_sensor(
+        renderer.sensor, perception_params, footprint=footprint
+    )
     return DepthObstacleSource(renderer, perceiver)
 
 
