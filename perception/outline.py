@@ -74,6 +74,7 @@ EMPTY_OUTLINE = Outline(np.zeros((0, 2)), np.zeros(0, dtype=np.int64), np.zeros(
 def depth_outline(
     depth: Any,
     keys: Any,
+    row_count: Any,
     cell_detection: Any,
     inv_scale: float,
     ray_x: Any,
@@ -95,6 +96,7 @@ def depth_outline(
     Args:
         depth: (H, W) the depth image (the pipeline's strided view).
         keys: (H, W) int32 each pixel's cell key from pass 1 (-1: not an obstacle point).
+        row_count: (H,) int32 obstacle points per row from pass 1 (rows without are skipped).
         cell_detection: (n_cells,) int32 detection index of each cell, -1 for none.
         inv_scale, ray_x, ray_y, m: the deprojection of pass 1 (m: (3, 4) float32).
         x0, y0, inv_fine, nfx, nfy: the fine grid (origin, 1 / side, size).
@@ -112,6 +114,8 @@ def depth_outline(
     n = 0
     cap = out_xy.shape[0]
     for v in range(h_px):
+        if row_count[v] == 0:
+            continue
         by = ray_y[v]
         c0 = r01 * by + r02
         c1 = r11 * by + r12

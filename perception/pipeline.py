@@ -624,7 +624,9 @@ class Pipeline:
             dropoff_geometry = self._dropoffs.detect(
                 view, inv_scale, zmin, zmax, rays.ray_x, rays.ray_y, m
             )
-        measured = self._depth_measured(view, keys_img, clusters, inv_scale, rays, m, spec)
+        measured = self._depth_measured(
+            view, keys_img, row_count, clusters, inv_scale, rays, m, spec
+        )
         marks.append(time.perf_counter_ns())
 
         def compute() -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int32]]:
@@ -662,6 +664,7 @@ class Pipeline:
         self,
         view: npt.NDArray[Any],
         keys_img: npt.NDArray[np.int32],
+        row_count: npt.NDArray[np.int32],
         clusters: Clusters,
         inv_scale: float,
         rays: Any,
@@ -683,7 +686,7 @@ class Pipeline:
         d2 = self._buffer("outline_d2", (len(out_xy),), np.float32)
         key = self._buffer("outline_key", (len(out_xy),), np.int32)
         n = depth_outline(
-            view, keys_img, clusters.cell_detection(), inv_scale, rays.ray_x, rays.ray_y, m,
+            view, keys_img, row_count, clusters.cell_detection(), inv_scale, rays.ray_x, rays.ray_y, m,
             spec.x0, spec.y0, r / spec.cell, nfx, nfy, self._outline_slot, out_xy, det, d2, key,
         )  # fmt: skip
         return out_xy[:n].copy(), det[:n].copy()
