@@ -120,7 +120,12 @@ def test_any_parameters_any_static_obstacles_any_command_never_make_contact(
     start = profile.footprint.signed_distance(
         (0.0, 0.0, heading), np.array([o.center for o in obstacles])
     ) - np.array([o.radius for o in obstacles])
-    assume(start.min() >= profile.safety.stop_margin + 0.01)  # a start outside the margin
+    # a start outside the margin, and far enough for the drive to stop from the speed it
+    # starts at (the point mass starts at its command; a real drive cannot stop at once)
+    v0 = min(math.hypot(*command), profile.limits.max_speed)
+    reaction = profile.safety.latency_budget + profile.drive.response_time + 0.05
+    stop = float(stopping_distance(v0, reaction, profile.limits.emergency_deceleration))
+    assume(start.min() >= profile.safety.stop_margin + 0.01 + stop)
     s = simulate(scene, params, profile=profile_name, control_period=0.05).summary
     assert not s["collided"], s
     assert s["min_clearance_m"] > 0.0
