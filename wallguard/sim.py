@@ -155,6 +155,8 @@ class SourcePerceiver:
             obstacles=OracleObstacles(build, len(nearest_base)),
             velocities_world=velocities,
             nearest_base=nearest_base,
+            # the source's points that bound each obstacle (the depth camera's outlines)
+            guard_points_world=getattr(self.source, "last_guard_points_world", None),
         )
 
 
@@ -208,12 +210,7 @@ def simulate(
     """
     from interfaces.validation import check_number
     from wallguard.runs import make_backend, run_loop, wheel_base
-    from wallguard.runtime.guarding import (
-        OutlinePerceiver,
-        guarding_for,
-        needs_outline,
-        resolve_profile,
-    )
+    from wallguard.runtime.guarding import guarding_for, resolve_profile
     from wallguard.runtime.operators import scene_operator
     from wallguard.runtime.perceivers import OraclePerceiver
 
@@ -249,12 +246,10 @@ def simulate(
         scene, chosen, robot, guarding=guarding, start_velocity=v0, log=robot == "pointmass"
     )
     perceiver: Any = (
-        OraclePerceiver(scene, backend.robot.true_pose)
+        OraclePerceiver(scene, backend.robot.true_pose, footprint=chosen.footprint)
         if obstacles is None
         else SourcePerceiver(obstacles, backend.robot.true_pose)
     )
-    if obstacles is None and guard is not None and needs_outline(chosen, scene):
-        perceiver = OutlinePerceiver(perceiver, scene, backend.robot.true_pose)
     ran = run_loop(
         backend,
         perceiver,

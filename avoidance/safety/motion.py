@@ -197,7 +197,7 @@ class MotionCheck:
 
     def slack(
         self,
-        state: tuple[float, float, float],
+        state: npt.ArrayLike,
         commands: npt.ArrayLike,
         hold: float,
         points: npt.ArrayLike,

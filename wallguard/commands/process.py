@@ -414,15 +414,18 @@ def choose_operator(
     return nominal, RecordedVelocityOperator(robot)
 
 
-def choose_perceiver(args: argparse.Namespace, reader: Any, sensor: Any, params: Any) -> Any:
-    """``--perception``: the ground truth, one pipeline, or one per sensor merged."""
+def choose_perceiver(
+    args: argparse.Namespace, reader: Any, sensor: Any, params: Any, footprint: Any = None
+) -> Any:
+    """``--perception``: the ground truth, one pipeline, or one per sensor merged; the
+    guard's points are ranged from ``footprint`` (the run's profile's)."""
     from wallguard.runtime.perceivers import MultiSensorPerceiver, PipelinePerceiver, TruthPerceiver
 
     if args.perception == "truth":
         return TruthPerceiver()
     if len(getattr(reader, "sensors", {})) > 1:
-        return MultiSensorPerceiver(params)  # e.g. front and rear scanners
-    return PipelinePerceiver.for_sensor(sensor, params)
+        return MultiSensorPerceiver(params, footprint=footprint)  # e.g. front and rear scanners
+    return PipelinePerceiver.for_sensor(sensor, params, footprint=footprint)
 
 
 def wire_loop(args: argparse.Namespace, prepared: Prepared) -> Wired:
@@ -439,14 +442,17 @@ def wire_loop(args: argparse.Namespace, prepared: Prepared) -> Wired:
     robot = RecordedRobot()
     has_poses = robot.observe(prepared.first)
     nominal, operator = choose_operator(args, robot, has_poses, prepared.source_name)
+    profile = resolve_run_profile(args)
     perceiver = choose_perceiver(
-        args, prepared.reader, prepared.first.sensor, prepared.perception_params
+        args,
+        prepared.reader,
+        prepared.first.sensor,
+        prepared.perception_params,
+        footprint=profile.footprint,
     )
     outputs = prepared.outputs
     # the robot profile: the command clipped to it, the footprint, the safety layer
-    guarding = guarding_for(
-        resolve_run_profile(args), speed_limit=args.speed_limit, wheel_base=0.235
-    )
+    guarding = guarding_for(profile, speed_limit=args.speed_limit, wheel_base=0.235)
     sensors = getattr(prepared.reader, "sensors", None) or {}
     known = list(sensors.values()) if isinstance(sensors, dict) else []
     settings = guarding.loop_settings(LoopParams(speed_limit=args.speed_limit))

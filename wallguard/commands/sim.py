@@ -137,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
 
         width, height = _resolution(args.resolution)
         source = depth_obstacle_source(
-            scene, args.sensor, width=width, height=height, seed=args.seed
+            scene, args.sensor, width=width, height=height, seed=args.seed, footprint=profile.footprint
         )
         depth = simulate(
             scene,

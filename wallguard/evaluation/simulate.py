@@ -270,7 +270,6 @@ def run_one(
         run_loop,
         trajectory_from_ticks,
     )
-    from wallguard.runtime.guarding import OutlinePerceiver, needs_outline
     from wallguard.runtime.perceivers import OraclePerceiver
 
     r = scene.robot
@@ -290,12 +289,14 @@ def run_one(
     backend = make_backend(scene, chosen, kind, guarding=guarding, speed_limit=speed_limit)
     true_pose = backend.robot.true_pose
     if perception == "oracle":
-        perceiver: Any = OraclePerceiver(scene, true_pose)
+        perceiver: Any = OraclePerceiver(scene, true_pose, footprint=chosen.footprint)
     else:
         from wallguard.runtime.perceivers import depth_obstacle_source
         from wallguard.sim import SourcePerceiver
 
-        source = depth_obstacle_source(scene, width=160, height=120, seed=seed)
+        source = depth_obstacle_source(
+            scene, width=160, height=120, seed=seed, footprint=chosen.footprint
+        )
         perceiver = SourcePerceiver(source, true_pose)
     clock = [0.0]
     guard = (
@@ -303,8 +304,6 @@ def run_one(
         if guarding is not None
         else make_guard(controller, scene, chosen.name, world, clock, perception)
     )
-    if perception == "oracle" and guarding is not None and needs_outline(chosen, scene):
-        perceiver = OutlinePerceiver(perceiver, scene, true_pose)
     # none and zones discard the model's output; it still runs (the loop's one path)
     table = controller.params or resolve_params("paper-exp1").to_dict()
     params = params_from_dict(table, where=f"controller {controller.name!r} params")

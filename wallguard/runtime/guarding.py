@@ -191,9 +191,7 @@ class OutlinePerceiver:
     footprint: every obstacle's outline within reach of ``footprint`` (a mesh's
     cross-section), nearest first, built by the one function every source uses
     (:class:`wallguard.runtime.guard_points.SceneOutlines`), in
-    ``Perceived.guard_points_world``. The same points are also appended to
-    ``Perceived.hazards_world``, which the loop passes to the guard as it is today
-    (before the loop reads ``guard_points_world``).
+    ``Perceived.guard_points_world``, which the loop hands the guard.
 
     An :class:`~wallguard.runtime.perceivers.OraclePerceiver` fills
     ``guard_points_world`` itself (the same function, with its own footprint): those
@@ -224,10 +222,7 @@ class OutlinePerceiver:
             seen_from = self.true_pose() if self.true_pose is not None else pose
             t = frame.timestamp - float(getattr(self.perceiver, "time_offset", 0.0))
             points = self.outlines.guard_points(t, seen_from, pose, self.footprint).points
-        hazards = np.concatenate(
-            [np.asarray(perceived.hazards_world, dtype=np.float64).reshape(-1, 2), points]
-        )
-        return replace(perceived, hazards_world=hazards, guard_points_world=points)
+        return replace(perceived, guard_points_world=points)
 
 
 class RunningSafetyFigures:

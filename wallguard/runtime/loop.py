@@ -494,7 +494,8 @@ class Loop:
                 else _points_array(perceived.guard_points_world)
             )
             hazards = _points_array(perceived.hazards_world)
-            if len(hazards):
+            if perceived.guard_points_world is None and len(hazards):
+                # (guard points already hold the hazards)
                 reported = np.concatenate([reported, hazards], axis=0)
             guarded_points = reported
             guard_operator = nominal.copy()

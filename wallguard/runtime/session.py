@@ -412,28 +412,29 @@ class Session:
             PipelinePerceiver,
         )
 
+        footprint = self.profile.footprint
         if self.options.perception == "oracle":
-            from wallguard.runtime.guarding import OutlinePerceiver, needs_outline
-
             assert self.scene is not None
-            oracle = OraclePerceiver(self.scene, self.robot.true_pose)
-            if needs_outline(self.profile, self.scene):
-                return OutlinePerceiver(oracle, self.scene, self.robot.true_pose)
-            return oracle
+            # every obstacle's outline within reach of the footprint: the guard's points
+            return OraclePerceiver(self.scene, self.robot.true_pose, footprint=footprint)
         if getattr(self, "_several_sensors", False):
             # e.g. front and rear scanners; each known sensor's pipeline is built and
             # compiled now, not on its first frame while the robot moves
-            multi = MultiSensorPerceiver(self.options.perception_params)
+            multi = MultiSensorPerceiver(self.options.perception_params, footprint=footprint)
             for known in self.sensors:
                 if known is not None:
-                    pipeline = PipelinePerceiver.for_sensor(known, self.options.perception_params)
+                    pipeline = PipelinePerceiver.for_sensor(
+                        known, self.options.perception_params, footprint=footprint
+                    )
                     pipeline.warm_up()
                     multi._perceivers[MultiSensorPerceiver.key(known)] = pipeline
             return multi
         if sensor is None:
             message = f"--sensor {self.sensor_spec.kind}:{self.sensor_spec.argument}: the source has no sensor description"
             raise SourceError(message)
-        return PipelinePerceiver.for_sensor(sensor, self.options.perception_params)
+        return PipelinePerceiver.for_sensor(
+            sensor, self.options.perception_params, footprint=footprint
+        )
 
     def _operator(self) -> Operator:
         from wallguard.runtime.operators import operator_from_spec
