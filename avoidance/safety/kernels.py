@@ -34,6 +34,8 @@ REASONS = ("free", "intent", "yield", "stop-distance", "comfort", "fault")
 _FREE, _INTENT, _YIELD, _STOP, _COMFORT, _FAULT = 0, 1, 2, 3, 4, 5
 
 _TWO_PI = 2.0 * math.pi
+#: cos of the largest angle (rad) between two directions that count as the same one.
+ALIGNED = math.cos(1e-3)
 #: A period whose commanded acceleration or jerk exceeds the comfort limits by more than
 #: this factor is an emergency (docs/safety.md §3: the drive's response smooths what is
 #: below it; the executed motion's figures hold the limits within 1.05 x).
@@ -313,6 +315,16 @@ def decide(
         along = outx * ux + outy * uy
         if along < floor:
             outx, outy = outx + (floor - along) * ux, outy + (floor - along) * uy
+            accx, accy = (outx - vpx) / dt, (outy - vpy) / dt
+    # §2: the output itself lies in seen space, along the operator's own direction, or
+    # brakes down along the direction it already had
+    out_speed = math.hypot(outx, outy)
+    if out_speed > small and not _in_sectors(math.atan2(outy, outx) - theta, sectors):
+        along_command = command > small and (outx * cx + outy * cy) >= out_speed * command * ALIGNED
+        along_before = v_speed > small and (outx * vpx + outy * vpy) >= out_speed * v_speed * ALIGNED
+        if not along_command and not (along_before and out_speed <= v_speed):
+            f = min(out_speed, v_speed) / v_speed if v_speed > small else 0.0
+            outx, outy = vpx * f, vpy * f
             accx, accy = (outx - vpx) / dt, (outy - vpy) / dt
 
     # §1: an emergency stop where the comfortable output cannot stop in time

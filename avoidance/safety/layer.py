@@ -54,6 +54,9 @@ from interfaces.validation import check_number
 
 FloatArray = npt.NDArray[np.float64]
 
+#: cos of the largest angle (rad) between two directions that count as the same one
+#: (the compiled kernel's own copy must be equal).
+ALIGNED = math.cos(1e-3)
 #: A period whose commanded acceleration or jerk exceeds the comfort limits by more than
 #: this factor is an emergency (docs/safety.md §3; the kernel's own copy must be equal).
 COMFORT_TOLERANCE = 1.5
@@ -424,6 +427,24 @@ class SafetyLayer:
             along = float(out @ u)
             if along < floor:
                 out = out + (floor - along) * u
+                accel = (out - self._v) / dt
+        # §2: the output itself lies in seen space, along the operator's own direction,
+        # or brakes down along the direction it already had
+        out_speed, before = _norm(out), _norm(self._v)
+        if out_speed > SMALL_SPEED and not in_sectors(
+            [math.atan2(out[1], out[0]) - theta], sectors
+        )[0]:
+            asked_speed = _norm(command)
+            along_command = (
+                asked_speed > SMALL_SPEED
+                and float(out @ command) >= out_speed * asked_speed * ALIGNED
+            )
+            along_before = (
+                before > SMALL_SPEED and float(out @ self._v) >= out_speed * before * ALIGNED
+            )
+            if not along_command and not (along_before and out_speed <= before):
+                keep = min(out_speed, before) / before if before > SMALL_SPEED else 0.0
+                out = self._v * keep
                 accel = (out - self._v) / dt
 
         # §1: an emergency stop where the comfortable output cannot stop in time

@@ -255,3 +255,28 @@ def test_a_jump_of_the_models_velocity_is_smoothed():
     layer = steady(CREATE2, (0.1, 0.0))
     first = layer.step(request((0.5, 0.0), (0.5, 0.0))).velocity
     assert first[0] - 0.1 <= CREATE2.limits.comfort_jerk * DT * DT + 1e-12
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_the_output_itself_stays_in_seen_space_or_brakes_along_its_own_direction(compiled):
+    # issue 14, item 5: the command straight ahead, the model's velocity swinging round to
+    # the side and back while the chair moves sideways from before (a comfort-limited turn
+    # of the output): whatever it does, the output lies in the camera's +-43.5 deg, along
+    # the command, or it brakes along the direction it already had
+    half_view = CHAIR.safety.field_of_view / 2
+    layer = SafetyLayer(CHAIR, compiled=compiled)
+    layer.reset((0.3, 0.6))  # moving ahead-left from before, outside the view
+    previous = np.array([0.3, 0.6])
+    for k in range(60):
+        swing = 1.4 * math.sin(0.2 * k)  # the model's velocity up to 80 deg off the heading
+        model = 1.0 * np.array([math.cos(swing), math.sin(swing)])
+        out = layer.step(request((1.0, 0.0), model)).velocity
+        speed = float(np.hypot(*out))
+        if speed > 1e-9:
+            bearing = abs(math.atan2(out[1], out[0]))
+            braking_along = (
+                float(np.hypot(*previous)) >= speed - 1e-12
+                and float(out @ previous) >= speed * float(np.hypot(*previous)) * math.cos(1e-3)
+            )
+            assert bearing <= half_view + 1e-9 or bearing <= 1e-3 or braking_along, (k, out)
+        previous = out
