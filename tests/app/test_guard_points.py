@@ -62,10 +62,10 @@ def test_the_oracle_gives_the_guard_the_mesh_walls_face_nearest_first(tmp_path):
     face = np.sort(points[np.abs(points[:, 1] - 0.95) < 1e-9, 0])
     assert face[0] == pytest.approx(2.5) and face[-1] == pytest.approx(5.5)
     assert np.diff(face).max() <= 0.02 + 1e-9
-    # wrapped for a loop that reads the hazards, the same points are hazards too
+    # wrapped, the same points are passed on as they are (not copied into the hazards)
     wrapped = OutlinePerceiver(oracle, scene, None).perceive(frame, pose)
     assert np.array_equal(wrapped.guard_points_world, points)
-    assert len(wrapped.hazards_world) == len(points)
+    assert len(wrapped.hazards_world) == 0
 
 
 def test_the_scene_outlines_hold_drop_off_edges_and_moving_obstacles_where_they_are():

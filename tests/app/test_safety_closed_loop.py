@@ -248,7 +248,14 @@ def test_releasing_the_command_stops_within_the_comfortable_distance_plus_latenc
 def test_driving_at_a_step_down_with_the_depth_camera_stops_before_the_edge(profile_name):
     # the shipped step_down scene: a 0.2 m step 2.5 m ahead, commanded at 0.8 m/s
     scene = load_scene("step_down")
-    source = depth_obstacle_source(scene, "realsense-d435", width=160, height=120, seed=0)
+    source = depth_obstacle_source(
+        scene,
+        "realsense-d435",
+        width=160,
+        height=120,
+        seed=0,
+        footprint=load_profile(profile_name).footprint,
+    )
     result = simulate(
         scene,
         resolve_params(scene.params),
@@ -262,7 +269,9 @@ def test_driving_at_a_step_down_with_the_depth_camera_stops_before_the_edge(prof
     assert not s["collided"], s
     # at rest (below 1 cm/s): the perceived edge converges towards the true one as the
     # robot comes closer (reported early, never late), so the cap may still let it creep
-    assert s["stopped"] and s["final_speed_mps"] < 0.01
+    assert s["final_speed_mps"] < 0.01
+    last_second = result.trajectory[result.trajectory[:, 0] >= result.trajectory[-1, 0] - 1.0]
+    assert float(np.hypot(*(last_second[-1, 1:3] - last_second[0, 1:3]))) < 0.01
     # the clearance counts the step's opening: the robot rests short of the edge by the margin
     assert s["min_clearance_m"] >= profile.safety.stop_margin - 1e-9
     assert s["max_speed_mps"] == pytest.approx(min(0.8, profile.limits.max_speed))

@@ -86,7 +86,9 @@ def test_a_model_point_lies_at_boundary_distance_plus_reference_radius_along_the
     offset = virtual - np.array(pose[:2])
     assert np.hypot(*offset) == pytest.approx(max(distance[0] + r_ref, 0.0), abs=1e-9)
     if distance[0] + r_ref > 1e-9:
-        np.testing.assert_allclose(offset / np.hypot(*offset), normal[0], atol=1e-9)
+        # (a point at the rotation centre of a barely turned chair: the two directions
+        # agree to the rounding of cos/sin of theta, a few 1e-9)
+        np.testing.assert_allclose(offset / np.hypot(*offset), normal[0], atol=1e-8)
 
 
 def test_a_wall_acts_at_the_same_clearance_from_every_side_of_the_chair():
