@@ -388,28 +388,35 @@ def strict_json(value: Any) -> Any:
 
 
 def motion_figures(trajectory: FloatArray, ticks: list[Tick] | None = None) -> dict[str, Any]:
-    """The safety figures of :func:`avoidance.safety.metrics.motion_summary` from a
-    trajectory's executed positions, commands and emergency flags (rows with a repeated
-    time left out); the intervention from the ticks' decisions (their outputs against
-    their commands) when given, else from the rows' velocities."""
+    """The safety figures of :func:`avoidance.safety.metrics.motion_summary` from the
+    executed motion. With the ticks: the robot's true poses at the command periods (each
+    tick's ``true_pose``, else its odometry pose), their commands, outputs and emergency
+    flags: the motion differenced at the period the commands change, so a drive's
+    response to a new command is measured as a person feels it over a period, not as the
+    kink a 10 ms sample of a first-order lag shows at the command's edge. Without them:
+    the trajectory's rows (a repeated time left out)."""
     from avoidance.safety.metrics import motion_summary
 
+    if ticks:
+        kept = [k for k, tick in enumerate(ticks) if k == 0 or tick.t > ticks[k - 1].t]
+        times = np.array([ticks[k].t for k in kept], dtype=np.float64)
+        poses = np.array(
+            [
+                (ticks[k].true_pose if ticks[k].true_pose is not None else ticks[k].pose)[:2]
+                for k in kept
+            ],
+            dtype=np.float64,
+        ).reshape(-1, 2)
+        op = np.array([ticks[k].nominal for k in kept], dtype=np.float64).reshape(-1, 2)
+        out = np.array([ticks[k].velocity for k in kept], dtype=np.float64).reshape(-1, 2)
+        flags = np.array([ticks[k].emergency for k in kept], dtype=bool)
+        return dict(motion_summary(times, poses, op, out, flags))
     t = trajectory[:, 0]
     keep = np.concatenate([[True], np.diff(t) > 0]) if len(t) else np.zeros(0, dtype=bool)
     rows = trajectory[keep]
-    figures = dict(
+    return dict(
         motion_summary(rows[:, 0], rows[:, 1:3], rows[:, 10:12], rows[:, 4:6], rows[:, 12] > 0.5)
     )
-    if ticks:
-        from avoidance.safety.metrics import safety_summary
-
-        kept = [k for k, tick in enumerate(ticks) if k == 0 or tick.t > ticks[k - 1].t]
-        times = np.array([ticks[k].t for k in kept], dtype=np.float64)
-        op = np.array([ticks[k].nominal for k in kept], dtype=np.float64).reshape(-1, 2)
-        out = np.array([ticks[k].velocity for k in kept], dtype=np.float64).reshape(-1, 2)
-        flags = np.zeros(len(kept), dtype=bool)
-        figures["intervention"] = safety_summary(times, op, out, flags)["intervention"]
-    return figures
 
 
 def summarise(
