@@ -114,41 +114,45 @@ def depth_outline(
     n = 0
     cap = out_xy.shape[0]
     for v in range(h_px):
-        if row_count[v] == 0:
+        left = row_count[v]
+        if left == 0:
             continue
+        krow = keys[v]
+        drow = depth[v]
         by = ray_y[v]
         c0 = r01 * by + r02
         c1 = r11 * by + r12
         for u in range(w_px):
-            key = keys[v, u]
+            key = krow[u]
             if key < 0:
                 continue
+            left -= 1
             det = cell_detection[key]
-            if det < 0:
-                continue
-            z = np.float32(depth[v, u]) * sc
-            ax = ray_x[u]
-            px = tx + z * (c0 + r00 * ax)
-            py = ty + z * (c1 + r10 * ax)
-            fx = min(max(int((px - x0) * inv_fine), 0), nfx - 1)
-            fy = min(max(int((py - y0) * inv_fine), 0), nfy - 1)
-            fine = fx * nfy + fy
-            d2 = px * px + py * py
-            j = slot[fine]
-            if j < 0:
-                if n >= cap:
-                    continue
-                slot[fine] = n
-                out_xy[n, 0] = px
-                out_xy[n, 1] = py
-                out_det[n] = det
-                out_d2[n] = d2
-                out_key[n] = fine
-                n += 1
-            elif d2 < out_d2[j]:
-                out_xy[j, 0] = px
-                out_xy[j, 1] = py
-                out_d2[j] = d2
+            if det >= 0:
+                z = np.float32(drow[u]) * sc
+                ax = ray_x[u]
+                px = tx + z * (c0 + r00 * ax)
+                py = ty + z * (c1 + r10 * ax)
+                fx = min(max(int((px - x0) * inv_fine), 0), nfx - 1)
+                fy = min(max(int((py - y0) * inv_fine), 0), nfy - 1)
+                fine = fx * nfy + fy
+                d2 = px * px + py * py
+                j = slot[fine]
+                if j < 0:
+                    if n < cap:
+                        slot[fine] = n
+                        out_xy[n, 0] = px
+                        out_xy[n, 1] = py
+                        out_det[n] = det
+                        out_d2[n] = d2
+                        out_key[n] = fine
+                        n += 1
+                elif d2 < out_d2[j]:
+                    out_xy[j, 0] = px
+                    out_xy[j, 1] = py
+                    out_d2[j] = d2
+            if left == 0:  # the rest of the row has no obstacle pixel
+                break
     for j in range(n):
         slot[out_key[j]] = -1
     return n
@@ -205,51 +209,302 @@ def edge_polyline(
     return np.concatenate([e, between])
 
 
+#: Columns of the memory's float table: x, y (metres, base frame), z low, z high (metres
+#: above the floor: the owner's height band), time seen (seconds).
+_MX, _MY, _MZLO, _MZHI, _MT = range(5)
+
+
+@nb.njit(cache=True, nogil=True)
+def _memory_move(rows: Any, n: int, dx: float, dy: float, c: float, s: float) -> None:
+    """p <- R^T (p - t) on rows [0, n) of ``rows`` ((cap, 5) float64), in place (the
+    arithmetic of numpy's elementwise ``(x - dx) * c + (y - dy) * s``, no contraction)."""
+    for i in range(n):
+        px = rows[i, _MX] - dx
+        py = rows[i, _MY] - dy
+        rows[i, _MX] = px * c + py * s
+        rows[i, _MY] = -px * s + py * c
+
+
+@nb.njit(cache=True, nogil=True)
+def _is_in(value: int, sorted_ids: Any) -> bool:
+    """Whether ``value`` is among ``sorted_ids`` ((k,) int64, ascending)."""
+    lo = 0
+    hi = sorted_ids.shape[0]
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if sorted_ids[mid] < value:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo < sorted_ids.shape[0] and sorted_ids[lo] == value
+
+
+@nb.njit(cache=True, nogil=True)
+def _memory_keep(
+    owner: Any,
+    rows: Any,
+    n: int,
+    t: float,
+    memory_s: float,
+    alive: Any,
+    mode: int,
+    axes: Any,
+    v_lo: Any,
+    v_hi: Any,
+    keep: Any,
+) -> int:
+    """``keep[i]`` for rows [0, n): young enough (``t - time seen <= memory_s``), owner in
+    ``alive`` (sorted), and (``mode`` 1) out of the convex view whose extent along each
+    axis ``axes[a]`` is ``[v_lo[a], v_hi[a]]``: the separating-axis test of
+    :func:`perception.visibility._boxes_meet` on the vertical segment (x, y, z low) -
+    (x, y, z high), with the same arithmetic (for a segment the box's x and y half sizes
+    are 0 and its centre is (x, y, (z low + z high) / 2) exactly). ``mode`` 0: the view is
+    tested by the caller. Returns the number kept."""
+    kept = 0
+    last_owner = -(2**62)
+    last_alive = False
+    for i in range(n):
+        ok = t - rows[i, _MT] <= memory_s
+        if ok:
+            o = owner[i]
+            if o != last_owner:
+                last_owner = o
+                last_alive = _is_in(o, alive)
+            ok = last_alive
+        if ok and mode == 1:
+            x = rows[i, _MX]
+            y = rows[i, _MY]
+            zl = rows[i, _MZLO]
+            zh = rows[i, _MZHI]
+            zm = 0.5 * (zl + zh)
+            zr = 0.5 * (zh - zl)
+            meets = True
+            for a in range(axes.shape[0]):
+                cc = x * axes[a, 0] + y * axes[a, 1] + zm * axes[a, 2]
+                r = zr * abs(axes[a, 2])
+                if cc + r < v_lo[a] or cc - r > v_hi[a]:
+                    meets = False
+                    break
+            ok = not meets
+        keep[i] = ok
+        kept += int(ok)
+    return kept
+
+
+@nb.njit(cache=True, nogil=True)
+def _memory_compact(owner: Any, rows: Any, n: int, keep: Any) -> int:
+    """Move the kept rows of [0, n) to the front, in order; returns their number."""
+    j = 0
+    for i in range(n):
+        if keep[i]:
+            if j != i:
+                owner[j] = owner[i]
+                for c in range(rows.shape[1]):
+                    rows[j, c] = rows[i, c]
+            j += 1
+    return j
+
+
+@nb.njit(cache=True, nogil=True)
+def _memory_of(owner: Any, rows: Any, n: int, owners: Any, out_xy: Any, out_owner: Any) -> int:
+    """Rows [0, n) whose owner is among ``owners`` (sorted) into ``out_xy``, ``out_owner``
+    (in order); returns their number."""
+    k = 0
+    last_owner = -(2**62)
+    last_in = False
+    for i in range(n):
+        o = owner[i]
+        if o != last_owner:
+            last_owner = o
+            last_in = _is_in(o, owners)
+        if last_in:
+            out_xy[k, 0] = rows[i, _MX]
+            out_xy[k, 1] = rows[i, _MY]
+            out_owner[k] = o
+            k += 1
+    return k
+
+
+@nb.njit(cache=True, nogil=True)
+def _memory_append(
+    owner: Any,
+    rows: Any,
+    n: int,
+    src_owner: Any,
+    src_xy: Any,
+    src_zlo: Any,
+    src_zhi: Any,
+    t: float,
+    skip: int,
+) -> int:
+    """Append the source rows whose owner is >= 0, after the first ``skip`` of them, at
+    row ``n`` (the caller made room); returns the new number of rows."""
+    seen = 0
+    for i in range(src_owner.shape[0]):
+        o = src_owner[i]
+        if o < 0:
+            continue
+        seen += 1
+        if seen <= skip:
+            continue
+        owner[n] = o
+        rows[n, _MX] = src_xy[i, 0]
+        rows[n, _MY] = src_xy[i, 1]
+        rows[n, _MZLO] = src_zlo[i]
+        rows[n, _MZHI] = src_zhi[i]
+        rows[n, _MT] = t
+        n += 1
+    return n
+
+
+@nb.njit(cache=True, nogil=True)
+def take_measured(
+    xy: Any,
+    det: Any,
+    owner_of: Any,
+    z_low_of: Any,
+    z_high_of: Any,
+    out_xy: Any,
+    out_owner: Any,
+    out_zlo: Any,
+    out_zhi: Any,
+) -> int:
+    """The measured points whose detection has an owner (``owner_of[det] >= -1``), in
+    order, into the outputs (from row 0) with their owner and their detection's height
+    band; returns their number.
+
+    Args:
+        xy: (K, 2) float64 points; det: (K,) int32 their detection indices.
+        owner_of, z_low_of, z_high_of: (D,) per detection: its owner (a track id, -1 a
+            hazard, -2 none: left out) and its height band (metres).
+    """
+    k = 0
+    for i in range(det.shape[0]):
+        d = det[i]
+        o = owner_of[d]
+        if o < -1:
+            continue
+        out_xy[k, 0] = xy[i, 0]
+        out_xy[k, 1] = xy[i, 1]
+        out_owner[k] = o
+        out_zlo[k] = z_low_of[d]
+        out_zhi[k] = z_high_of[d]
+        k += 1
+    return k
+
+
 class OutlineMemory:
-    """The outline points of tracks out of view (see the module docstring), base frame."""
+    """The outline points of tracks out of view (see the module docstring), base frame.
+
+    Held in preallocated arrays of ``capacity`` rows (owner; x, y, z low, z high, time
+    seen), oldest first; moving, forgetting and selecting are compiled passes over them
+    that allocate nothing but their results.
+    """
 
     def __init__(self, memory_s: float, capacity: int = MEMORY_POINTS) -> None:
         self.memory_s = float(memory_s)
         self.capacity = int(capacity)
-        self.reset()
+        if self.capacity < 1:
+            message = f"OutlineMemory capacity must be at least 1 point, got {capacity!r}"
+            raise ValueError(message)
+        self._owner = np.zeros(self.capacity, dtype=np.int64)
+        self._rows = np.zeros((self.capacity, 5))
+        self._keep = np.zeros(self.capacity, dtype=np.bool_)
+        self._n = 0
 
     def reset(self) -> None:
         """Forget everything."""
-        # columns: owner, x, y, z low, z high, time seen
-        self._rows = np.zeros((0, 6))
+        self._n = 0
 
     def __len__(self) -> int:
-        return int(self._rows.shape[0])
+        return self._n
+
+    @property
+    def points(self) -> FloatArray:
+        """(M, 2) float64 metres, base frame: the remembered points, oldest first (a copy)."""
+        return self._rows[: self._n, _MX : _MY + 1].copy()
+
+    @property
+    def owners(self) -> IntArray:
+        """(M,) int64 the owner of each of :attr:`points` (a copy)."""
+        return self._owner[: self._n].copy()
 
     def move(self, base_motion: tuple[float, float, float] | None) -> None:
         """Carry the points into the new base frame: p <- R^T (p - t), the motion
         (dx, dy, dtheta) of the new base frame in the previous one."""
-        if base_motion is None or not len(self):
+        if base_motion is None or not self._n:
             return
         dx, dy, dth = (float(v) for v in base_motion)
-        c, s = math.cos(dth), math.sin(dth)
-        px = self._rows[:, 1] - dx
-        py = self._rows[:, 2] - dy
-        self._rows[:, 1] = px * c + py * s
-        self._rows[:, 2] = -px * s + py * c
+        _memory_move(self._rows, self._n, dx, dy, math.cos(dth), math.sin(dth))
 
     def forget(self, view: Any, t: float, alive: IntArray) -> None:
         """Drop the points in ``view`` now (None: every point counts as in view), those
-        older than ``memory_s`` and those whose owner is not in ``alive``."""
-        r = self._rows
-        if not len(r):
+        older than ``memory_s`` and those whose owner is not in ``alive``.
+
+        A camera's view (an object with the separating axes ``axes``, ``lo``, ``hi`` of
+        :class:`perception.visibility.CameraView`) is tested in the compiled pass; any
+        other view through its ``sees``, on the points that pass the other two tests."""
+        n = self._n
+        if not n:
             return
-        keep = (t - r[:, 5] <= self.memory_s) & np.isin(r[:, 0].astype(np.int64), alive)
         if view is None:
-            keep[:] = False
-        elif keep.any():
-            rows = np.flatnonzero(keep)
-            lo = r[rows][:, [1, 2, 3]]
-            hi = r[rows][:, [1, 2, 4]]
+            self._n = 0
+            return
+        ids = np.sort(np.asarray(alive, dtype=np.int64).reshape(-1))
+        keep = self._keep
+        camera = all(hasattr(view, name) for name in ("axes", "lo", "hi"))
+        if camera:
+            axes = np.ascontiguousarray(view.axes, dtype=np.float64)
+            v_lo = np.ascontiguousarray(view.lo, dtype=np.float64)
+            v_hi = np.ascontiguousarray(view.hi, dtype=np.float64)
+        else:
+            axes, v_lo, v_hi = np.zeros((0, 3)), np.zeros(0), np.zeros(0)
+        kept = _memory_keep(
+            self._owner, self._rows, n, float(t), self.memory_s, ids, 1 if camera else 0,
+            axes, v_lo, v_hi, keep,
+        )  # fmt: skip
+        if kept and not camera:
+            rows = np.flatnonzero(keep[:n])
+            r = self._rows[rows]
+            lo = r[:, [_MX, _MY, _MZLO]]
+            hi = r[:, [_MX, _MY, _MZHI]]
             keep[rows] = ~np.asarray(view.sees(lo, hi), dtype=bool)
-        self._rows = r[keep]
+        self._n = _memory_compact(self._owner, self._rows, n, keep)
 
     def add(
+        self,
+        owner: npt.ArrayLike,
+        points: npt.ArrayLike,
+        z_low: npt.ArrayLike,
+        z_high: npt.ArrayLike,
+        t: float,
+    ) -> None:
+        """Remember these points ((K, 2) base frame) of ``owner`` (K,), seen at ``t``
+        (``z_low``, ``z_high``: (K,) or scalars); past ``capacity`` the oldest go."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        k = p.shape[0]
+        if k == 0 or self.memory_s <= 0:
+            return
+        cap = self.capacity
+        if k >= cap:
+            start, n, k_in = k - cap, 0, cap
+        else:
+            start, n, k_in = 0, self._n, k
+            drop = n + k - cap
+            if drop > 0:  # the oldest go first
+                self._owner[: n - drop] = self._owner[drop:n].copy()
+                self._rows[: n - drop] = self._rows[drop:n].copy()
+                n -= drop
+        end = n + k_in
+        self._owner[n:end] = np.broadcast_to(np.asarray(owner), (k,))[start:]
+        rows = self._rows[n:end]
+        rows[:, _MX : _MY + 1] = p[start:]
+        rows[:, _MZLO] = np.broadcast_to(np.asarray(z_low, dtype=np.float64), (k,))[start:]
+        rows[:, _MZHI] = np.broadcast_to(np.asarray(z_high, dtype=np.float64), (k,))[start:]
+        rows[:, _MT] = t
+        self._n = end
+
+    def add_owned(
         self,
         owner: IntArray,
         points: FloatArray,
@@ -257,26 +512,39 @@ class OutlineMemory:
         z_high: FloatArray,
         t: float,
     ) -> None:
-        """Remember these points ((K, 2) base frame) of ``owner`` (K,), seen at ``t``."""
-        if len(points) == 0 or self.memory_s <= 0:
+        """:meth:`add` of the rows whose owner is >= 0 (a hazard's, -1, are not kept), in
+        one compiled pass; all arguments (K,) or (K, 2) arrays."""
+        if self.memory_s <= 0 or len(owner) == 0:
             return
-        new = np.empty((len(points), 6))
-        new[:, 0] = owner
-        new[:, 1:3] = points
-        new[:, 3] = z_low
-        new[:, 4] = z_high
-        new[:, 5] = t
-        rows = np.concatenate([self._rows, new])
-        self._rows = rows[-self.capacity :]
+        owner = np.asarray(owner, dtype=np.int64)
+        k = int(np.count_nonzero(owner >= 0))
+        if k == 0:
+            return
+        cap = self.capacity
+        skip = max(0, k - cap)
+        n = self._n if k < cap else 0
+        drop = n + (k - skip) - cap
+        if drop > 0:  # the oldest go first
+            self._owner[: n - drop] = self._owner[drop:n].copy()
+            self._rows[: n - drop] = self._rows[drop:n].copy()
+            n -= drop
+        self._n = _memory_append(
+            self._owner, self._rows, n, owner, np.asarray(points, dtype=np.float64),
+            np.asarray(z_low, dtype=np.float64), np.asarray(z_high, dtype=np.float64),
+            float(t), skip,
+        )  # fmt: skip
 
-    def of(self, owners: IntArray) -> tuple[FloatArray, IntArray]:
-        """The remembered points ((M, 2) base frame) of ``owners`` and their owners."""
-        r = self._rows
-        if not len(r):
+    def of(self, owners: npt.ArrayLike) -> tuple[FloatArray, IntArray]:
+        """The remembered points ((M, 2) base frame) of ``owners`` and their owners, in
+        the memory's order."""
+        n = self._n
+        if not n:
             return np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
-        ids = r[:, 0].astype(np.int64)
-        mine = np.isin(ids, owners)
-        return r[mine, 1:3].copy(), ids[mine]
+        ids = np.sort(np.asarray(owners, dtype=np.int64).reshape(-1))
+        out_xy = np.empty((n, 2))
+        out_owner = np.empty(n, dtype=np.int64)
+        k = _memory_of(self._owner, self._rows, n, ids, out_xy, out_owner)
+        return out_xy[:k], out_owner[:k]
 
 
 __all__ = [
@@ -290,4 +558,5 @@ __all__ = [
     "depth_outline",
     "edge_polyline",
     "points_outline",
+    "take_measured",
 ]

@@ -63,6 +63,7 @@ from perception.outline import (
     depth_outline,
     edge_polyline,
     points_outline,
+    take_measured,
 )
 from perception.params import PerceptionParams
 from perception.scan import scan_points
@@ -351,6 +352,19 @@ class Pipeline:
             self._buffers[name] = buf
         return buf
 
+    def _buffer_at_least(
+        self, name: str, rows: int, tail: tuple[int, ...], dtype: type
+    ) -> npt.NDArray[Any]:
+        """A scratch buffer of at least ``rows`` rows (grown by doubling, never shrunk), so
+        that a frame with a few more points than the last does not allocate."""
+        buf = self._buffers.get(name)
+        if buf is None or buf.shape[0] < rows:
+            buf = np.empty(
+                (max(rows, 2 * (0 if buf is None else buf.shape[0]), 1024), *tail), dtype=dtype
+            )
+            self._buffers[name] = buf
+        return buf
+
     def _band(self, status: GroundStatus) -> tuple[float, float]:
         if status == "none":
             return (-math.inf, math.inf)
@@ -456,70 +470,80 @@ class Pipeline:
         ones of the confirmed tracks; the memory updated."""
         memory = self.outline_memory
         memory.move(base_motion)
-        alive = np.concatenate(
-            [self.tracker.track_ids, DROPOFF_ID_OFFSET + self.dropoff_tracker.track_ids]
+        track_ids = self.tracker.track_ids
+        drop_ids = self.dropoff_tracker.track_ids
+        alive = (
+            np.concatenate([track_ids, DROPOFF_ID_OFFSET + drop_ids])
+            if len(drop_ids)
+            else track_ids
         )
         memory.forget(view, t, alive)
         n_det = clusters.geometry.shape[0]
         hazard_ids = np.array([h.id for h in hazards], dtype=np.int64)
-        points: list[npt.NDArray[np.float64]] = []
-        owners: list[npt.NDArray[np.int64]] = []
-        lows: list[npt.NDArray[np.float64]] = []
-        highs: list[npt.NDArray[np.float64]] = []
+        shown_ids = np.array(
+            [o.id for o in tracks] + [DROPOFF_ID_OFFSET + o.id for o in dropoff_tracks],
+            dtype=np.int64,
+        )
+        # this frame's measured points of confirmed tracks and hazards
+        n_now = 0
         if measured is not None and len(measured[0]) and n_det:
             xy, det = measured
             det_ids = self.tracker.detection_ids
-            confirmed = np.isin(det_ids, np.array([o.id for o in tracks], dtype=np.int64))
+            confirmed = np.isin(det_ids, shown_ids[: len(tracks)])
             owner_of = np.where(confirmed, det_ids, -2)
             # a hazard not confirmed yet (a confirmed track's detection can be one too when
             # the track reports a remembered nearest point: it stays the track's)
             flagged = hazard_ids[hazard_ids < n_det]
             owner_of[flagged] = np.maximum(owner_of[flagged], -1)
-            owner = owner_of[det]
-            take = owner >= -1
-            points.append(xy[take])
-            owners.append(owner[take])
-            lows.append(clusters.table[det[take], HMIN])
-            highs.append(clusters.table[det[take], HMAX])
+            k = len(xy)
+            now_xy = self._buffer_at_least("outline_now_xy", k, (2,), np.float64)
+            now_owner = self._buffer_at_least("outline_now_owner", k, (), np.int64)
+            now_zlo = self._buffer_at_least("outline_now_zlo", k, (), np.float64)
+            now_zhi = self._buffer_at_least("outline_now_zhi", k, (), np.float64)
+            table = clusters.table
+            n_now = take_measured(
+                xy, det, owner_of.astype(np.int64), np.ascontiguousarray(table[:, HMIN], dtype=np.float64),
+                np.ascontiguousarray(table[:, HMAX], dtype=np.float64), now_xy, now_owner, now_zlo, now_zhi,
+            )  # fmt: skip
+        lines: list[npt.NDArray[np.float64]] = []
+        line_owners: list[int] = []
         edges = self._dropoffs.last_edges if self._dropoffs is not None else None
         if dropoff_geometry is not None and len(dropoff_geometry) and edges is not None:
             det_ids = self.dropoff_tracker.detection_ids
             shown = {o.id for o in dropoff_tracks}  # the drop-off tracker's own ids
-            flagged = set((hazard_ids[hazard_ids >= n_det] - n_det).tolist())
+            flagged_edges = set((hazard_ids[hazard_ids >= n_det] - n_det).tolist())
             for j in range(len(dropoff_geometry)):
                 if j < len(det_ids) and int(det_ids[j]) in shown:
                     who = DROPOFF_ID_OFFSET + int(det_ids[j])
-                elif j in flagged:
+                elif j in flagged_edges:
                     who = -1
                 else:
                     continue
-                line = edge_polyline(edges[edges[:, 0] == j, 1:3])
-                points.append(line)
-                owners.append(np.full(len(line), who, dtype=np.int64))
-                lows.append(np.zeros(len(line)))
-                highs.append(np.zeros(len(line)))
-        shown_ids = np.array(
-            [o.id for o in tracks] + [DROPOFF_ID_OFFSET + o.id for o in dropoff_tracks],
-            dtype=np.int64,
-        )
+                lines.append(edge_polyline(edges[edges[:, 0] == j, 1:3]))
+                line_owners.append(who)
         old_xy, old_owner = memory.of(shown_ids)
-        if points:
-            now_xy = np.concatenate(points)
-            now_owner = np.concatenate(owners)
-            mine = now_owner >= 0
-            memory.add(
-                now_owner[mine], now_xy[mine], np.concatenate(lows)[mine],
-                np.concatenate(highs)[mine], t,
-            )  # fmt: skip
-        else:
-            now_xy, now_owner = np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
-        if not len(now_xy) and not len(old_xy):
+        n_lines = sum(len(line) for line in lines)
+        total = n_now + n_lines + len(old_xy)
+        if total == 0:
             return EMPTY_OUTLINE
-        remembered = np.zeros(len(now_xy) + len(old_xy), dtype=bool)
-        remembered[len(now_xy) :] = True
-        return Outline(
-            np.concatenate([now_xy, old_xy]), np.concatenate([now_owner, old_owner]), remembered
-        )
+        points = np.empty((total, 2))
+        owner = np.empty(total, dtype=np.int64)
+        if n_now:
+            points[:n_now] = now_xy[:n_now]
+            owner[:n_now] = now_owner[:n_now]
+            memory.add_owned(owner[:n_now], points[:n_now], now_zlo[:n_now], now_zhi[:n_now], t)
+        at = n_now
+        for line, who in zip(lines, line_owners, strict=True):
+            points[at : at + len(line)] = line
+            owner[at : at + len(line)] = who
+            if who >= 0:
+                memory.add(owner[at : at + len(line)], line, 0.0, 0.0, t)
+            at += len(line)
+        points[at:] = old_xy
+        owner[at:] = old_owner
+        remembered = np.zeros(total, dtype=bool)
+        remembered[at:] = True
+        return Outline(points, owner, remembered)
 
     def _bin_buffers(
         self, spec: GridSpec, n_blocks: int
@@ -679,17 +703,19 @@ class Pipeline:
         nfx, nfy = spec.nx * r, spec.ny * r
         if self._outline_slot.shape != (nfx * nfy,):
             self._outline_slot = np.full(nfx * nfy, -1, dtype=np.int32)
-        cap = max(1024, int(clusters.table[:, CELLS].sum()) * r * r)
-        xy = self._buffer("outline_xy", (max(cap, 65536),), np.float64)
-        out_xy = xy[: 2 * (len(xy) // 2)].reshape(-1, 2)
-        det = self._buffer("outline_det", (len(out_xy),), np.int32)
-        d2 = self._buffer("outline_d2", (len(out_xy),), np.float32)
-        key = self._buffer("outline_key", (len(out_xy),), np.int32)
+        # every fine cell of every clustered cell fits (a fine cell straddling a coarse
+        # boundary by rounding is one of the 65536 spare rows)
+        cap = max(65536, int(clusters.table[:, CELLS].sum()) * r * r)
+        out_xy = self._buffer_at_least("outline_xy", cap, (2,), np.float64)
+        det = self._buffer_at_least("outline_det", cap, (), np.int32)
+        d2 = self._buffer_at_least("outline_d2", cap, (), np.float32)
+        key = self._buffer_at_least("outline_key", cap, (), np.int32)
         n = depth_outline(
             view, keys_img, row_count, clusters.cell_detection(), inv_scale, rays.ray_x, rays.ray_y, m,
             spec.x0, spec.y0, r / spec.cell, nfx, nfy, self._outline_slot, out_xy, det, d2, key,
         )  # fmt: skip
-        return out_xy[:n].copy(), det[:n].copy()
+        # views of scratch buffers: :meth:`_outline` copies what it keeps in this frame
+        return out_xy[:n], det[:n]
 
     def _depth_geometry(self, plane: Plane | None, status: GroundStatus, rays: Any) -> _Geometry:
         """The transform, grid and band of a floor plane (cached: the plane is kept for

@@ -217,3 +217,36 @@ def test_a_drop_offs_edge_is_among_the_guard_points_every_two_centimetres():
             continue
         t = np.linspace(0.0, 1.0, 50)[:, None]
         assert tree.query(a + t * (b - a))[0].max() <= 0.01 + 1e-9
+
+
+def test_the_scene_outlines_skip_far_chunks_and_give_what_every_point_measured_gives():
+    """The compiled per-period pass (chunks out of reach skipped, moving points moved in
+    place) gives the distances of nearest_first on every outline point at t, and the same
+    points (equal distances in any order), from poses inside and outside the clutter."""
+    from interfaces.scene import CircleObstacle
+
+    rng = np.random.default_rng(5)
+    boxes = tuple(
+        BoxObstacle(center=tuple(rng.uniform(-8, 8, 2)), size=tuple(rng.uniform(0.1, 3, 2)),
+                    yaw=float(rng.uniform(0, 3)))
+        for _ in range(25)
+    )  # fmt: skip
+    walker = CircleObstacle(center=(-3.0, 0.5), radius=0.3, velocity=(1.2, 0.1))
+    scene = Scene(robot=RobotSpec(), obstacles=(*boxes, walker))
+    outlines = SceneOutlines(scene, GuardPointParams(max_points=300))
+    partial = 0
+    for k in range(12):
+        pose = (float(rng.uniform(-6, 6)), float(rng.uniform(-6, 6)), float(rng.uniform(-3, 3)))
+        t = 0.4 * k
+        got = outlines.guard_points(t, pose, footprint=CHAIR.footprint)
+        want = nearest_first(outlines.at(t), pose, CHAIR.footprint, outlines.params,
+                             outlines.velocities)  # fmt: skip
+        assert np.array_equal(got.distances, want.distances)
+        if len(got.points) < 300:  # not cut at the bound: the same set of points
+            key = np.lexsort(got.points.T)
+            assert np.array_equal(got.points[key], want.points[np.lexsort(want.points.T)])
+        assert np.allclose(CHAIR.footprint.signed_distance(pose, got.points), got.distances)
+        moving = np.abs(got.velocities[:, 0] - 1.2) < 1e-12
+        assert np.allclose(np.hypot(*(got.points[moving] - (-3.0 + 1.2 * t, 0.5 + 0.1 * t)).T), 0.3)
+        partial += int(len(got.points) < len(outlines.points))
+    assert partial > 0  # some poses had outline points out of reach

@@ -3,7 +3,8 @@ the inner loops of :class:`wallguard.runtime.perceivers.SceneGeometry`; and the 
 per-frame steps of a simulation that numpy spends a dozen small calls on: a planar
 frame change of a point set (:func:`inverse_rigid_transform`) and the point mass's path along
 its sub-step velocities (:func:`integrate_path`); and the guard's points within reach of a
-footprint (:func:`nearest_to_footprint`, :mod:`wallguard.runtime.guard_points`).
+footprint (:func:`nearest_to_footprint`, and :func:`scene_nearest` for a scene's outlines,
+:mod:`wallguard.runtime.guard_points`).
 
 Footprints are points (kind 0), circles (1, ``radius``) and boxes (2, half sizes
 ``half``, turned by the angle whose cosine and sine are ``cos``, ``sin``); kind 3
@@ -135,17 +136,134 @@ def nearest_to_footprint(
         lx = c * px + s * py - cx
         ly = -s * px + c * py - cy
         if rectangle:
-            qx = abs(lx) - hx
-            qy = abs(ly) - hy
-            d = math.hypot(max(qx, 0.0), max(qy, 0.0)) + min(max(qx, qy), 0.0)
+            d = _box_gap(abs(lx) - hx, abs(ly) - hy)
         else:
             d = math.hypot(lx, ly) - radius
         if d <= limit:
             index[n] = k
             gaps[n] = d
             n += 1
-    order = np.argsort(gaps[:n])[:max_points]
+    return nearest_of(index, gaps, n, max_points)
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _box_gap(qx: float, qy: float) -> float:
+    """``hypot(max(qx, 0), max(qy, 0)) + min(max(qx, qy), 0)``: the signed distance of a
+    point from a box whose sides it is ``qx``, ``qy`` beyond; ``hypot`` only beyond a
+    corner (elsewhere it is the one positive term, or 0, exactly)."""
+    if qx > 0.0 and qy > 0.0:
+        return math.hypot(qx, qy)
+    if qx > 0.0:
+        return qx
+    if qy > 0.0:
+        return qy
+    return max(qx, qy)
+
+
+@nb.njit(cache=True, nogil=True)
+def nearest_of(
+    index: npt.NDArray[np.int64], gaps: FloatArray, n: int, max_points: int
+) -> tuple[npt.NDArray[np.int64], FloatArray]:
+    """The ``max_points`` entries of [0, n) with the smallest ``gaps``, nearest first
+    (equal gaps in the order of ``index``): those up to the ``max_points``-th smallest gap
+    (a partition, linear), then only they sorted. ``index`` and ``gaps`` are scratch."""
+    if n > max_points:
+        threshold = np.partition(gaps[:n], max_points - 1)[max_points - 1]
+        m = 0
+        for k in range(n):
+            if gaps[k] <= threshold:
+                index[m] = index[k]
+                gaps[m] = gaps[k]
+                m += 1
+        n = m
+    order = np.argsort(gaps[:n], kind="mergesort")[:max_points]
     return index[:n][order], gaps[:n][order]
+
+
+@nb.njit(cache=True, nogil=True)
+def scene_nearest(
+    points: FloatArray,
+    velocities: FloatArray,
+    moving: bool,
+    t: float,
+    chunk_lo: FloatArray,
+    chunk_hi: FloatArray,
+    chunk: int,
+    x: float,
+    y: float,
+    c: float,
+    s: float,
+    cx: float,
+    cy: float,
+    rectangle: bool,
+    hx: float,
+    hy: float,
+    radius: float,
+    limit: float,
+    max_points: int,
+) -> tuple[npt.NDArray[np.int64], FloatArray, FloatArray]:
+    """:func:`nearest_to_footprint` of a scene's outline points at time ``t`` (``points +
+    t * velocities`` when ``moving``), skipping whole chunks that cannot be within reach.
+
+    Args:
+        points, velocities: (N, 2) metres and m/s, world frame, at t = 0.
+        chunk_lo, chunk_hi: (C, 2) the box of points [k * chunk, (k + 1) * chunk) over the
+            scene's time (a moving point's box covers its motion up to ``t``: the caller
+            gives boxes that hold for this ``t``).
+        the rest: as for :func:`nearest_to_footprint`.
+
+    Returns:
+        indices into ``points``, signed distances (the same arithmetic as
+        :func:`nearest_to_footprint` on ``points + t * velocities``), and the points
+        ((K, 2) world frame at ``t``), nearest first.
+
+    A chunk is skipped when its box is farther from the footprint's centre than ``limit``
+    plus the footprint's circumradius (plus 1 mm): no point in it can be within ``limit``.
+    """
+    fx = x + c * cx - s * cy
+    fy = y + s * cx + c * cy
+    reach = limit + (math.hypot(hx, hy) if rectangle else radius) + 1e-3
+    n_all = points.shape[0]
+    index = np.empty(n_all, dtype=np.int64)
+    gaps = np.empty(n_all)
+    n = 0
+    for b in range(chunk_lo.shape[0]):
+        gx = max(chunk_lo[b, 0] - fx, 0.0, fx - chunk_hi[b, 0])
+        gy = max(chunk_lo[b, 1] - fy, 0.0, fy - chunk_hi[b, 1])
+        if gx * gx + gy * gy > reach * reach:
+            continue
+        for k in range(b * chunk, min((b + 1) * chunk, n_all)):
+            if moving:
+                qx = points[k, 0] + t * velocities[k, 0]
+                qy = points[k, 1] + t * velocities[k, 1]
+            else:
+                qx = points[k, 0]
+                qy = points[k, 1]
+            px = qx - x
+            py = qy - y
+            if not (math.isfinite(px) and math.isfinite(py)):
+                continue
+            lx = c * px + s * py - cx
+            ly = -s * px + c * py - cy
+            if rectangle:
+                d = _box_gap(abs(lx) - hx, abs(ly) - hy)
+            else:
+                d = math.hypot(lx, ly) - radius
+            if d <= limit:
+                index[n] = k
+                gaps[n] = d
+                n += 1
+    chosen, dist = nearest_of(index, gaps, n, max_points)
+    out = np.empty((chosen.shape[0], 2))
+    for j in range(chosen.shape[0]):
+        k = chosen[j]
+        if moving:
+            out[j, 0] = points[k, 0] + t * velocities[k, 0]
+            out[j, 1] = points[k, 1] + t * velocities[k, 1]
+        else:
+            out[j, 0] = points[k, 0]
+            out[j, 1] = points[k, 1]
+    return chosen, dist, out
 
 
 @nb.njit(cache=True, nogil=True)
@@ -192,7 +310,9 @@ def integrate_path(
 __all__ = [
     "integrate_path",
     "inverse_rigid_transform",
+    "nearest_of",
     "nearest_points",
     "nearest_to_footprint",
+    "scene_nearest",
     "signed_distances",
 ]

@@ -91,11 +91,14 @@ class GuardPoints:
             from the rotation centre without a footprint).
         velocities: (N,) x 2 float64 m/s, odometry frame: the obstacle's velocity at
             each point (0 for static ones and drop-offs).
+        index: (N,) int64 the index of each point among the candidates it was chosen
+            from (None where not known).
     """
 
     points: FloatArray
     distances: FloatArray
     velocities: FloatArray
+    index: npt.NDArray[np.int64] | None = None
 
 
 def _footprint_args(footprint: Any) -> tuple[float, float, bool, float, float, float]:
@@ -156,6 +159,7 @@ def nearest_first(
         points=chosen,
         distances=d,
         velocities=np.zeros_like(chosen) if velocities is None else v[index],
+        index=index,
     )
 
 
@@ -245,9 +249,22 @@ def scene_outline(
     return np.concatenate(chunks), np.concatenate(owners), np.concatenate(speeds)
 
 
+#: Outline points per chunk of :class:`SceneOutlines` (consecutive points along an
+#: outline: a chunk's box is small, and a chunk out of reach is skipped whole).
+SCENE_CHUNK = 32
+
+
 class SceneOutlines:
     """A scene's outlines (:func:`scene_outline`, sampled once) and each period's guard
-    points from them (:meth:`points`)."""
+    points from them (:meth:`guard_points`).
+
+    The outline is sampled once per scene; each period one compiled pass
+    (:func:`wallguard.runtime.geometry_kernels.scene_nearest`) moves the moving
+    obstacles' points to the period's time, skips every chunk of
+    :data:`SCENE_CHUNK` static points whose box is out of reach of the footprint, and
+    keeps the nearest: the points and order of :func:`nearest_first` on :meth:`at`
+    (equal distances may come in another order).
+    """
 
     def __init__(
         self,
@@ -262,7 +279,10 @@ class SceneOutlines:
         self.points, self.owner, self.velocities = scene_outline(
             scene, self.params.spacing, z_low, z_high
         )
+        self.points = np.ascontiguousarray(self.points, dtype=np.float64)
+        self.velocities = np.ascontiguousarray(self.velocities, dtype=np.float64)
         self.moving = bool(np.count_nonzero(self.velocities))
+        self._chunk_lo, self._chunk_hi = _chunk_boxes(self.points, self.velocities, SCENE_CHUNK)
 
     def at(self, t: float) -> FloatArray:
         """(N, 2) metres, world frame: every outline point at scene time ``t``."""
@@ -280,16 +300,48 @@ class SceneOutlines:
         """The points within reach of the footprint at ``seen_from`` (where the robot truly
         is) at scene time ``t``, nearest first, in the odometry frame of ``pose`` (the
         robot's odometry; default: the world frame, the truth)."""
-        chosen = nearest_first(
-            self.at(t), seen_from, footprint, self.params, self.velocities if self.moving else None
-        )
+        from wallguard.runtime.geometry_kernels import scene_nearest
+
+        params = self.params
+        limit = params.reach + (NO_FOOTPRINT_REACH if footprint is None else 0.0)
+        theta = float(seen_from[2])
+        index, d, chosen = scene_nearest(
+            self.points, self.velocities, self.moving, float(t), self._chunk_lo,
+            self._chunk_hi, SCENE_CHUNK, float(seen_from[0]), float(seen_from[1]),
+            math.cos(theta), math.sin(theta), *_footprint_args(footprint), float(limit),
+            int(params.max_points),
+        )  # fmt: skip
+        velocities = self.velocities[index] if self.moving else np.zeros_like(chosen)
         if pose is None or tuple(pose) == tuple(seen_from):
-            return chosen
+            return GuardPoints(chosen, d, velocities, index)
         from wallguard.runtime.loop import base_to_world, rotate_to_world, world_to_base
 
-        moved = base_to_world(pose, world_to_base(seen_from, chosen.points))
+        moved = base_to_world(pose, world_to_base(seen_from, chosen))
         turn = float(pose[2]) - float(seen_from[2])
-        return GuardPoints(moved, chosen.distances, rotate_to_world(turn, chosen.velocities))
+        return GuardPoints(moved, d, rotate_to_world(turn, velocities), index)
+
+
+def _chunk_boxes(
+    points: FloatArray, velocities: FloatArray, chunk: int
+) -> tuple[FloatArray, FloatArray]:
+    """(C, 2) lower and upper corners of each chunk of ``chunk`` consecutive points; a
+    chunk holding a moving point gets an infinite box (never skipped)."""
+    n = len(points)
+    count = -(-n // chunk)
+    pad = count * chunk - n
+    if count == 0:
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    padded = np.concatenate([points, np.repeat(points[-1:], pad, axis=0)]).reshape(count, chunk, 2)
+    lo = padded.min(axis=1)
+    hi = padded.max(axis=1)
+    speed = np.concatenate([np.abs(velocities).sum(axis=1), np.zeros(pad)]).reshape(count, chunk)
+    moving = speed.max(axis=1) > 0.0
+    # a non-finite point never counts as near (the compiled pass skips it): its chunk
+    # is scanned, as any
+    unknown = ~np.isfinite(padded).all(axis=(1, 2))
+    lo[moving | unknown] = -np.inf
+    hi[moving | unknown] = np.inf
+    return np.ascontiguousarray(lo), np.ascontiguousarray(hi)
 
 
 # -- perception's tracks ---------------------------------------------------------------
@@ -335,17 +387,21 @@ def perceived_points(
     if not parts:
         empty = np.zeros((0, 2))
         return GuardPoints(empty, np.zeros(0), empty.copy())
-    base = np.concatenate(parts)
-    owner = np.concatenate(owners)
-    velocity = np.zeros_like(base)
-    if velocities_world is not None and obstacles:
-        v = np.asarray(velocities_world, dtype=np.float64).reshape(-1, 2)
-        ids = np.array([o.id for o in obstacles], dtype=np.int64)
-        order = np.argsort(ids, kind="stable")
-        at = np.searchsorted(ids[order], owner)
-        found = (at < len(ids)) & (ids[order][np.minimum(at, len(ids) - 1)] == owner)
-        velocity[found] = v[order][at[found]]
-    return nearest_first(base_to_world(pose, base), pose, footprint, params, velocity)
+    base = np.concatenate(parts) if len(parts) > 1 else parts[0]
+    owner = np.concatenate(owners) if len(owners) > 1 else owners[0]
+    chosen = nearest_first(base_to_world(pose, base), pose, footprint, params)
+    if velocities_world is None or not obstacles or not len(chosen.points):
+        return chosen
+    # the velocities of the chosen points' owners (the others' are never needed)
+    v = np.asarray(velocities_world, dtype=np.float64).reshape(-1, 2)
+    ids = np.array([o.id for o in obstacles], dtype=np.int64)
+    picked = owner[chosen.index]
+    order = np.argsort(ids, kind="stable")
+    at = np.searchsorted(ids[order], picked)
+    found = (at < len(ids)) & (ids[order][np.minimum(at, len(ids) - 1)] == picked)
+    velocity = np.zeros_like(chosen.points)
+    velocity[found] = v[order][at[found]]
+    return GuardPoints(chosen.points, chosen.distances, velocity, chosen.index)
 
 
 __all__ = [
@@ -353,6 +409,7 @@ __all__ = [
     "GUARD_RANGE",
     "GUARD_SPACING",
     "NO_FOOTPRINT_REACH",
+    "SCENE_CHUNK",
     "GuardPointParams",
     "GuardPoints",
     "SceneOutlines",
