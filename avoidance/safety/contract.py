@@ -93,6 +93,11 @@ class MotionRequest:
             reach (the same as the period's ``SafetyRequest`` obstacles and hazards).
         latency: seconds: the frame's age plus one command period.
         holonomic: the base is holonomic (see above); False: a differential drive.
+        operator_velocity: (2,) m/s, odometry frame: the operator's command (the intent
+            the layer's choice keeps to); None: no choice, the command is only cut along
+            its own path.
+        seen_sectors: (S, 2) radians, base frame, as in ``SafetyRequest``; None: the
+            profile's forward camera.
     """
 
     dt: float
@@ -102,6 +107,8 @@ class MotionRequest:
     points_world: FloatArray = field(default_factory=_empty_points)
     latency: float = 0.0
     holonomic: bool = False
+    operator_velocity: FloatArray | None = None
+    seen_sectors: FloatArray | None = None
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -109,9 +116,10 @@ class MotionDecision:
     """What the drive is told.
 
     Attributes:
-        command: (3,) body twist: the request's command scaled along its own path
-            (``scale``), or a stop.
-        scale: [0, 1]: the share of the requested twist kept.
+        command: (3,) body twist: the request's command, the admissible motion closest to
+            it (:mod:`avoidance.safety.choose`), or a stop.
+        scale: the kept command's speed over the requested one (1: the whole command;
+            inf when the request was a turn in place or a stop).
         admissible: whether ``command`` passed the check (False: nothing did, not even a
             stop: the drive brakes as hard as it can).
         emergency: the check cut the command (the comfortable shaping did not foresee it).

@@ -40,6 +40,7 @@ import numpy as np
 import numpy.typing as npt
 
 from avoidance.safety.braking import speed_cap
+from avoidance.safety.choose import candidates
 from avoidance.safety.contract import (
     MotionDecision,
     MotionRequest,
@@ -119,6 +120,7 @@ class SafetyLayer:
         self._a = np.zeros(2)
         self._last_out: FloatArray | None = None  # the compiled step's output, if _v/_a are its views
         self._drive_speed = 0.0  # m/s: how fast the drive moves (it lags its command)
+        self._last_command = np.zeros(3)  # the last twist the drive was told (body frame)
         self._kernel: tuple[FloatArray, Any, tuple[str, ...]] | None = None
         self._forward = np.ascontiguousarray(forward_sector(profile.safety.field_of_view))
         self._checks: dict[bool, MotionCheck] = {}
@@ -139,6 +141,7 @@ class SafetyLayer:
         self._a = np.zeros(2)
         self._last_out = None
         self._drive_speed = _norm(self._v)
+        self._last_command = np.zeros(3)
 
     def motion_check(self, *, holonomic: bool = False) -> MotionCheck:
         """The profile's admissibility check for a differential drive or a holonomic base."""
@@ -156,20 +159,31 @@ class SafetyLayer:
         return check
 
     def admit(self, request: MotionRequest) -> MotionDecision:
-        """The last word on the drive's command (docs/safety.md §1): the largest share of
-        ``request.command`` (the whole, else :data:`ADMIT_SCALES`, along the same path)
-        whose motion, the drive told it for the reaction time and then to stop, keeps the
+        """The last word on the drive's command (docs/safety.md §1): ``request.command`` when
+        its motion — the drive told it for the reaction time, then to stop — keeps the
         footprint off every reported point (:class:`~avoidance.safety.motion.MotionCheck`);
-        a stop when none is. A cut is an emergency: the layer's comfort state restarts
-        from the command kept."""
+        else the admissible motion closest to it that the operator's intent allows
+        (:func:`avoidance.safety.choose.candidates`: turning, arcs along what is in the
+        way, slower), or a stop when none is. A robot the walls hold still (its command a
+        stop) while its operator points elsewhere is offered the same choice, towards the
+        operator's command. Without ``request.operator_velocity`` the command is only cut
+        along its own path (:data:`ADMIT_SCALES`). A motion beyond one period's comfort
+        change is an emergency; after any choice the layer's comfort state restarts from
+        the motion kept."""
         command = np.asarray(request.command, dtype=np.float64).reshape(3)
         if not self.profile.safety.enabled:
             return MotionDecision(command=command.copy())
-        check = self.motion_check(holonomic=bool(request.holonomic))
+        holonomic = bool(request.holonomic)
+        check = self.motion_check(holonomic=holonomic)
         dt = check_number("MotionRequest.dt (s)", request.dt, low=0.0, low_open=True, high=10.0)
         state = np.asarray(request.state, dtype=np.float64).reshape(3)
         points = _points("points_world", request.points_world)
         pose = tuple(float(p) for p in request.pose)
+        operator = (
+            None
+            if request.operator_velocity is None
+            else np.asarray(request.operator_velocity, dtype=np.float64).reshape(2)
+        )
         if not (
             len(pose) == 3
             and all(math.isfinite(p) for p in pose)
@@ -177,36 +191,91 @@ class SafetyLayer:
             and bool(np.all(np.isfinite(state)))
             and bool(np.all(np.isfinite(points)))
             and math.isfinite(float(request.latency))
+            and (operator is None or bool(np.all(np.isfinite(operator))))
         ):
             self.reset((0.0, 0.0))
-            return MotionDecision(command=np.zeros(3), scale=0.0, admissible=False, emergency=True, slack=-math.inf)
+            self._last_command = np.zeros(3)
+            return MotionDecision(
+                command=np.zeros(3), scale=0.0, admissible=False, emergency=True, slack=-math.inf
+            )
         hold = max(float(request.latency), self.profile.safety.latency_budget, dt)
         self._drive_speed = float(math.hypot(state[0], state[1]))  # measured: the next step's lag
         x, y, theta = pose
         c, s = math.cos(theta), math.sin(theta)
-        local = points - (x, y)
-        base = np.ascontiguousarray(local @ np.array(((c, -s), (s, c))))  # world -> base
-        if not np.any(command):
-            slack = float(check.slack(state, command[None, :], hold, base)[0])
-            return MotionDecision(command=command.copy(), admissible=slack >= 0.0, slack=slack)
-        whole = float(check.slack(state, command[None, :], hold, base)[0])
-        if whole >= 0.0:
-            return MotionDecision(command=command.copy(), slack=whole)
-        slacks = check.slack(state, ADMIT_SCALES[:, None] * command[None, :], hold, base)
-        ok = np.flatnonzero(slacks >= 0.0)
-        k = int(ok[0]) if len(ok) else len(ADMIT_SCALES) - 1
-        scale = float(ADMIT_SCALES[k])
-        kept = command * scale
-        # the comfort tracker restarts from what the drive is told (world frame)
+        to_base = np.array(((c, -s), (s, c)))
+        base = np.ascontiguousarray((points - (x, y)) @ to_base)  # world -> base
+        asked = operator @ to_base if operator is not None else None
+        wants = asked is not None and float(np.hypot(*asked)) > SMALL_SPEED
+        stop = not np.any(command)
+        if not stop or not wants:
+            whole = float(check.slack(state, command[None, :], hold, base)[0])
+            if whole >= 0.0 or stop:
+                self._last_command = command.copy()
+                return MotionDecision(command=command.copy(), admissible=whole >= 0.0, slack=whole)
+        if asked is None:
+            slacks = check.slack(state, ADMIT_SCALES[:, None] * command[None, :], hold, base)
+            ok = np.flatnonzero(slacks >= 0.0)
+            k = int(ok[0]) if len(ok) else len(ADMIT_SCALES) - 1
+            return self._kept(
+                command * float(ADMIT_SCALES[k]), command, c, s, bool(len(ok)), True, float(slacks[k])
+            )
+        target = command if not stop else self._towards(asked, holonomic)
+        limits = self.profile.limits
+        options = candidates(
+            target,
+            self._last_command,
+            asked,
+            holonomic=holonomic,
+            max_speed=limits.max_speed,
+            max_angular_speed=limits.max_angular_speed,
+            comfort_acceleration=limits.comfort_acceleration,
+            angular_deceleration=limits.angular_deceleration,
+            dt=dt,
+            hold=hold,
+            sectors=self._sectors(request.seen_sectors),
+            yield_=self.profile.safety.yield_,
+            towards=asked if stop else None,
+        )
+        index, slack = check.first_admissible(state, options.twists, hold, base)
+        if index < 0:
+            return self._kept(np.zeros(3), command, c, s, False, True, slack)
+        kept = options.twists[index]
+        return self._kept(kept, command, c, s, True, not bool(options.comfortable[index]), slack)
+
+    def _towards(self, asked: FloatArray, holonomic: bool) -> FloatArray:
+        """(3,) the twist that heads for the operator's command ``asked`` (base frame):
+        the command itself for a point mass; for a differential drive its forward part
+        and a turn towards its bearing (within the yaw-rate limit)."""
+        speed = float(np.hypot(*asked))
+        if holonomic:
+            return np.array((asked[0], asked[1], 0.0))
+        bearing = math.atan2(asked[1], asked[0])
+        limit = self.profile.limits.max_angular_speed
+        return np.array(
+            (speed * max(math.cos(bearing), 0.0), 0.0, min(max(2.0 * bearing, -limit), limit))
+        )
+
+    def _kept(
+        self,
+        kept: FloatArray,
+        command: FloatArray,
+        c: float,
+        s: float,
+        admissible: bool,
+        emergency: bool,
+        slack: float,
+    ) -> MotionDecision:
+        """The decision for a motion the layer chose in place of ``command``: the comfort
+        tracker restarts from what the drive is told (world frame)."""
+        kept = np.asarray(kept, dtype=np.float64).reshape(3).copy()
         self._v = np.array((c * kept[0] - s * kept[1], s * kept[0] + c * kept[1]))
         self._a = np.zeros(2)
         self._last_out = None
+        self._last_command = kept.copy()
+        asked_speed = float(np.hypot(command[0], command[1]))
+        scale = float(np.hypot(kept[0], kept[1])) / asked_speed if asked_speed > 0 else math.inf
         return MotionDecision(
-            command=kept,
-            scale=scale,
-            admissible=bool(len(ok)),
-            emergency=True,
-            slack=float(slacks[k]),
+            command=kept, scale=scale, admissible=admissible, emergency=emergency, slack=slack
         )
 
     def step(self, request: SafetyRequest) -> SafetyDecision:

@@ -219,6 +219,31 @@ class MotionCheck:
             return out
         return np.array([self._slack_reference(state3, tuple(c), hold, pts) for c in cmds])  # type: ignore[arg-type]
 
+    def first_admissible(
+        self,
+        state: npt.ArrayLike,
+        commands: npt.ArrayLike,
+        hold: float,
+        points: npt.ArrayLike,
+    ) -> tuple[int, float]:
+        """(index, slack) of the first admissible of ``commands`` ((C, 3) body twists in
+        the order of preference), (-1, -inf) when none is; the compiled check stops at
+        the first one (the reference checks them one by one in order)."""
+        cmds = np.ascontiguousarray(np.asarray(commands, dtype=np.float64).reshape(-1, 3))
+        pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 2))
+        hold = check_number("MotionCheck hold (s)", hold, low=0.0, high=10.0)
+        state3 = np.asarray(state, dtype=np.float64).reshape(3)
+        if self.compiled:
+            from avoidance.safety import motion_kernels as mk
+
+            index, value = mk.first_admissible(self._packed(), state3, cmds, hold, pts)
+            return int(index), float(value)
+        for i, command in enumerate(cmds):
+            value = self._slack_reference(tuple(state3), tuple(command), hold, pts)  # type: ignore[arg-type]
+            if value >= 0.0:
+                return i, value
+        return -1, -math.inf
+
     def _packed(self) -> FloatArray:
         from avoidance.safety import motion_kernels as mk
 

@@ -280,4 +280,34 @@ def slack_many(
         )
 
 
-__all__ = ["N_PARAMS", "pack", "predict", "slack_many", "slack_one"]
+@nb.njit(cache=True, nogil=True)
+def first_admissible(
+    params: FloatArray,
+    state: FloatArray,
+    commands: FloatArray,
+    hold: float,
+    points: FloatArray,
+) -> tuple[int, float]:
+    """(index, slack) of the first of ``commands`` ((C, 3) body twists, in the order of
+    preference) whose slack is >= 0; (-1, -inf) when none is. Stops at the first one."""
+    n_points = points.shape[0]
+    start = np.empty(n_points)
+    for j in range(n_points):
+        start[j] = _distance(params, 0.0, 0.0, 1.0, 0.0, points[j, 0], points[j, 1])
+    size = int(params[K_HORIZON] / params[K_STEP]) + 2
+    poses = np.empty((size, 3))
+    gaps = np.empty(size)
+    previous = np.empty(n_points)
+    last = np.empty(n_points)
+    since = np.empty(n_points)
+    active = np.empty(n_points, dtype=np.int64)
+    for i in range(commands.shape[0]):
+        value = slack_one(
+            params, state, commands[i], hold, points, start, poses, gaps, previous, last, since, active
+        )
+        if value >= 0.0:
+            return i, value
+    return -1, -math.inf
+
+
+__all__ = ["N_PARAMS", "first_admissible", "pack", "predict", "slack_many", "slack_one"]

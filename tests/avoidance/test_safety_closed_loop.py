@@ -158,6 +158,8 @@ def drive(
                 points_world=points,
                 latency=DT,
                 holonomic=True,
+                operator_velocity=command,
+                seen_sectors=seen_sectors,
             )
         )
         kept = admitted.command

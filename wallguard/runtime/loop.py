@@ -485,6 +485,7 @@ class Loop:
         turn_limit = math.inf
         guarded_points = obstacles_world
         latency = self.settings.frame_period
+        guard_operator = nominal
         if self.guard is not None:
             age = 0.0 if self.virtual_time else max(0.0, self.clock() - arrival)
             latency = age + self.settings.frame_period
@@ -563,11 +564,11 @@ class Loop:
             wheels = (0.0, 0.0)
             intent = _turned_towards(nominal, pose[2], turn_limit * dt)
             if self.guard is not None:
-                velocity, intent, cut = self._admit_velocity(
-                    pose, velocity, intent, guarded_points, latency, dt
+                velocity, intent, cut, urgent = self._admit_velocity(
+                    pose, velocity, intent, guarded_points, latency, dt, guard_operator
                 )
-                if cut:
-                    emergency = limited = True
+                limited = limited or cut
+                emergency = emergency or urgent
             path = profile if profile is not None else velocity.reshape(1, 2)
             self.robot.drive_velocity(path, dt / len(path), intent)  # type: ignore[attr-defined]
         else:
@@ -578,11 +579,14 @@ class Loop:
                 max_angular_speed=turn_limit,
             )
             if self.guard is not None:
-                wheels, cut = self._admit_wheels(pose, wheels, guarded_points, latency, dt)
+                wheels, cut, urgent = self._admit_wheels(
+                    pose, wheels, guarded_points, latency, dt, guard_operator
+                )
                 if cut:
                     forward = 0.5 * (wheels[0] + wheels[1])
                     velocity = forward * np.array((math.cos(pose[2]), math.sin(pose[2])))
-                    emergency = limited = True
+                    limited = True
+                emergency = emergency or urgent
             self.robot.drive(*wheels)
         command_done = self.clock()
 
@@ -642,10 +646,12 @@ class Loop:
         points: FloatArray,
         latency: float,
         dt: float,
-    ) -> tuple[tuple[float, float], bool]:
+        operator: FloatArray,
+    ) -> tuple[tuple[float, float], bool, bool]:
         """The guard's last word on a differential drive's wheel speeds: the command's
-        (v, omega) checked along the drive's motion, scaled down on its own arc when it is
-        not admissible; (wheels, whether they were cut)."""
+        (v, omega) checked along the drive's motion; when it is not admissible, the
+        guard's choice (another admissible motion, or a stop); (wheels, whether they
+        changed, whether that was an emergency)."""
         assert self.guard is not None
         base = self.tracker.params.wheel_base
         left, right = float(wheels[0]), float(wheels[1])
@@ -658,15 +664,17 @@ class Loop:
                 command=command,
                 points_world=points,
                 latency=latency,
+                operator_velocity=operator,
+                seen_sectors=self.seen_sectors,
             )
         )
         kept = np.asarray(decision.command, dtype=np.float64).reshape(3)
         if kept[0] == command[0] and kept[2] == command[2]:
-            return (left, right), False
+            return (left, right), False, bool(decision.emergency)
         half = 0.5 * float(kept[2]) * base
         out = (float(kept[0]) - half, float(kept[0]) + half)
         self.tracker.commanded(*out)
-        return out, True
+        return out, True, bool(decision.emergency)
 
     def _admit_velocity(
         self,
@@ -676,10 +684,12 @@ class Loop:
         points: FloatArray,
         latency: float,
         dt: float,
-    ) -> tuple[FloatArray, FloatArray, bool]:
+        operator: FloatArray,
+    ) -> tuple[FloatArray, FloatArray, bool, bool]:
         """The guard's last word on a holonomic base's velocity (odometry frame, (2,) m/s)
         and the heading turn towards ``intent`` (2,) this period, checked together as a
-        holonomic twist; (velocity, intent, whether they were cut)."""
+        holonomic twist; (velocity, intent, whether they changed, whether that was an
+        emergency)."""
         assert self.guard is not None
         c, s = math.cos(pose[2]), math.sin(pose[2])
         vx, vy = float(velocity[0]), float(velocity[1])
@@ -695,17 +705,19 @@ class Loop:
                 points_world=points,
                 latency=latency,
                 holonomic=True,
+                operator_velocity=operator,
+                seen_sectors=self.seen_sectors,
             )
         )
         kept = np.asarray(decision.command, dtype=np.float64).reshape(3)
         if kept[0] == command[0] and kept[1] == command[1] and kept[2] == command[2]:
-            return velocity, intent, False
+            return velocity, intent, False, bool(decision.emergency)
         heading = pose[2] + float(kept[2]) * dt
         turned = (
             np.array((math.cos(heading), math.sin(heading))) if kept[2] != 0.0 else np.zeros(2)
         )
         world = np.array((c * kept[0] - s * kept[1], s * kept[0] + c * kept[1]))
-        return world, turned, True
+        return world, turned, True, bool(decision.emergency)
 
 
 def _turned_towards(intent: FloatArray, heading: float, max_turn: float) -> FloatArray:
