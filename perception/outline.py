@@ -158,6 +158,169 @@ def depth_outline(
     return n
 
 
+@nb.njit(cache=True, fastmath=True, nogil=True)
+def depth_cell_stats_outline(
+    depth: Any,
+    keys: Any,
+    row_count: Any,
+    inv_scale: float,
+    ray_x: Any,
+    ray_y: Any,
+    m: Any,
+    count: Any,
+    cells: Any,
+    touched: Any,
+    x0: float,
+    y0: float,
+    inv_cell: float,
+    ny: int,
+    slot: Any,
+    fine_xy: Any,
+    fine_d2: Any,
+    fine_key: Any,
+    fine_cell: Any,
+) -> tuple[int, int]:
+    """Pass 2 of :func:`perception.grid.depth_cell_stats_serial` (the same statistics
+    into ``count``, ``cells``, ``touched``, from 0 touched cells) and, in the same loop,
+    the outline grid: per fine cell (``OUTLINE_REFINE`` per cell side) the obstacle point
+    nearest the base origin.
+
+    A point's fine cell lies inside its cell (the key of pass 1): its grid coordinate
+    ``g = (x - x0) * inv_cell`` as pass 1 computes it, the fine one ``floor(4 g)``
+    (``4 g`` is exact); where this frame's rounding put the point's own ``floor(g)`` in
+    a neighbouring cell, its fine coordinate is clamped into the cell of its key. So every
+    fine cell belongs to one cell, and the clusters (known after this pass) keep or drop
+    whole fine cells (:func:`fine_outline`).
+
+    Args:
+        depth ... touched: as for ``depth_cell_stats_serial`` (``count`` zero on entry).
+        x0, y0, inv_cell, ny: the grid of pass 1.
+        slot: (nx * ny * OUTLINE_REFINE**2,) int32, all -1 on entry and on exit.
+        fine_xy: (P, 2) float32, fine_d2: (P,) float32, fine_key: (P,) int32,
+            fine_cell: (P,) int32 outputs, P at least the number of obstacle points:
+            per fine cell in order of first point, its nearest point, squared distance,
+            fine index and cell key.
+
+    Returns:
+        (n_touched, n_fine).
+    """
+    h_px, w_px = depth.shape
+    sc = np.float32(inv_scale)
+    gx0 = np.float32(x0)
+    gy0 = np.float32(y0)
+    ic = np.float32(inv_cell)
+    refine = np.int32(OUTLINE_REFINE)
+    fr = np.float32(OUTLINE_REFINE)
+    ny32 = np.int32(ny)
+    nfy = ny32 * refine
+    r00, r01, r02, tx = m[0, 0], m[0, 1], m[0, 2], m[0, 3]
+    r10, r11, r12, ty = m[1, 0], m[1, 1], m[1, 2], m[1, 3]
+    r20, r21, r22, tz = m[2, 0], m[2, 1], m[2, 2], m[2, 3]
+    n_touched = 0
+    n_fine = 0
+    for v in range(h_px):
+        left = row_count[v]
+        if left == 0:
+            continue
+        krow = keys[v]
+        drow = depth[v]
+        by = ray_y[v]
+        c0 = r01 * by + r02
+        c1 = r11 * by + r12
+        c2 = r21 * by + r22
+        for u in range(w_px):
+            key = krow[u]
+            if key < 0:
+                continue
+            left -= 1
+            z = np.float32(drow[u]) * sc
+            ax = ray_x[u]
+            x = tx + z * (c0 + r00 * ax)
+            y = ty + z * (c1 + r10 * ax)
+            h = tz + z * (c2 + r20 * ax)
+            d2 = x * x + y * y
+            if count[key] == 0:
+                touched[n_touched] = key
+                n_touched += 1
+                cells[key, 0] = x
+                cells[key, 1] = y
+                cells[key, 2] = h
+                cells[key, 3] = x
+                cells[key, 4] = x
+                cells[key, 5] = y
+                cells[key, 6] = y
+                cells[key, 7] = h
+                cells[key, 8] = h
+                cells[key, 9] = d2
+                cells[key, 10] = x
+                cells[key, 11] = y
+            else:
+                cells[key, 0] += x
+                cells[key, 1] += y
+                cells[key, 2] += h
+                cells[key, 3] = min(cells[key, 3], x)
+                cells[key, 4] = max(cells[key, 4], x)
+                cells[key, 5] = min(cells[key, 5], y)
+                cells[key, 6] = max(cells[key, 6], y)
+                cells[key, 7] = min(cells[key, 7], h)
+                cells[key, 8] = max(cells[key, 8], h)
+                if d2 < cells[key, 9]:
+                    cells[key, 9] = d2
+                    cells[key, 10] = x
+                    cells[key, 11] = y
+            count[key] += 1
+            # the outline grid
+            gx = (x - gx0) * ic
+            gy = (y - gy0) * ic
+            ix = np.int32(gx)
+            iy = np.int32(gy)
+            fx = np.int32(gx * fr)
+            fy = np.int32(gy * fr)
+            if gx < 0 or gy < 0 or ix * ny32 + iy != key:  # rounding: the key's cell
+                ix = key // ny32
+                iy = key - ix * ny32
+                fx = min(max(fx, ix * refine), ix * refine + refine - 1)
+                fy = min(max(fy, iy * refine), iy * refine + refine - 1)
+            fine = fx * nfy + fy
+            j = slot[fine]
+            if j < 0:
+                slot[fine] = n_fine
+                fine_xy[n_fine, 0] = x
+                fine_xy[n_fine, 1] = y
+                fine_d2[n_fine] = d2
+                fine_key[n_fine] = fine
+                fine_cell[n_fine] = key
+                n_fine += 1
+            elif d2 < fine_d2[j]:
+                fine_xy[j, 0] = x
+                fine_xy[j, 1] = y
+                fine_d2[j] = d2
+            if left == 0:  # the rest of the row has no obstacle pixel
+                break
+    for j in range(n_fine):
+        slot[fine_key[j]] = -1
+    return n_touched, n_fine
+
+
+@nb.njit(cache=True, nogil=True)
+def fine_outline(
+    fine_xy: Any, fine_cell: Any, n_fine: int, cell_detection: Any, out_xy: Any, out_det: Any
+) -> int:
+    """The fine cells of [0, n_fine) whose cell is in a detection
+    (:func:`depth_cell_stats_outline`), in order, into ``out_xy`` ((n_fine, 2) float64)
+    and ``out_det`` (their detection indices); returns their number."""
+    k = 0
+    for j in range(n_fine):
+        det = cell_detection[fine_cell[j]]
+        if det < 0:
+            continue
+        out_xy[k, 0] = fine_xy[j, 0]
+        out_xy[k, 1] = fine_xy[j, 1]
+        out_det[k] = det
+        k += 1
+    return k
+
+
 def points_outline(
     points_xy: npt.ArrayLike, detection: npt.ArrayLike, fine: float
 ) -> tuple[FloatArray, npt.NDArray[np.int32]]:
@@ -555,8 +718,10 @@ __all__ = [
     "OUTLINE_REFINE",
     "Outline",
     "OutlineMemory",
+    "depth_cell_stats_outline",
     "depth_outline",
     "edge_polyline",
+    "fine_outline",
     "points_outline",
     "take_measured",
 ]

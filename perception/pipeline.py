@@ -60,8 +60,10 @@ from perception.outline import (
     OUTLINE_REFINE,
     Outline,
     OutlineMemory,
+    depth_cell_stats_outline,
     depth_outline,
     edge_polyline,
+    fine_outline,
     points_outline,
     take_measured,
 )
@@ -220,6 +222,20 @@ def warm_up() -> float:
         depth, keys, 1e-3, 0.1, 10.0, rays.ray_x, rays.ray_y, m,
         np.empty((4, 3), dtype=np.float32), np.empty(4, dtype=np.int32),
     )  # fmt: skip
+    count.fill(0)
+    fine_slot = np.full(10000 * OUTLINE_REFINE**2, -1, dtype=np.int32)
+    fine_xy = np.empty((4, 2), dtype=np.float32)
+    fine_cell = np.empty(4, dtype=np.int32)
+    _, n_fine = depth_cell_stats_outline(
+        depth, keys, rows, 1e-3, rays.ray_x, rays.ray_y, m, count[0], cells[0], touched[0],
+        -5.0, -5.0, 10.0, 100, fine_slot, fine_xy, np.empty(4, dtype=np.float32),
+        np.empty(4, dtype=np.int32), fine_cell,
+    )  # fmt: skip
+    fine_outline(
+        fine_xy, fine_cell, n_fine, np.zeros(10000, dtype=np.int32), np.empty((4, 2)),
+        np.empty(4, dtype=np.int32),
+    )  # fmt: skip
+    count.fill(0)
     slot = np.full(10000, -1, dtype=np.int32)
     cluster_kernel(cells[0], count[0], touched[0], n_touched, 100, 100, 1, 8, slot, 1, 1)
     points = np.array([[1.0, 0.0, 0.5]])
@@ -364,6 +380,29 @@ class Pipeline:
             )
             self._buffers[name] = buf
         return buf
+
+    def _fine_buffers(
+        self, spec: GridSpec, n_points: int
+    ) -> tuple[
+        npt.NDArray[np.int32],
+        npt.NDArray[np.float32],
+        npt.NDArray[np.float32],
+        npt.NDArray[np.int32],
+        npt.NDArray[np.int32],
+    ]:
+        """The outline grid's slot table (all -1) and room for ``n_points`` fine cells
+        (points, squared distances, fine indices, cell keys) of
+        :func:`depth_cell_stats_outline`."""
+        size = spec.size * OUTLINE_REFINE * OUTLINE_REFINE
+        if self._outline_slot.shape != (size,):
+            self._outline_slot = np.full(size, -1, dtype=np.int32)
+        return (
+            self._outline_slot,
+            self._buffer_at_least("fine_xy", n_points, (2,), np.float32),
+            self._buffer_at_least("fine_d2", n_points, (), np.float32),
+            self._buffer_at_least("fine_key", n_points, (), np.int32),
+            self._buffer_at_least("fine_cell", n_points, (), np.int32),
+        )
 
     def _band(self, status: GroundStatus) -> tuple[float, float]:
         if status == "none":
@@ -625,14 +664,21 @@ class Pipeline:
         if self._n_threads == 1:  # no thread pool at all: the most predictable
             n_valid = grid_mod.depth_cells_serial(*pass1)
             marks.append(time.perf_counter_ns())
-            # voxel: per-cell counts and statistics of the obstacle points
+            # voxel: per-cell counts and statistics of the obstacle points, and in the same
+            # loop the outline grid (the nearest point per fine cell, perception.outline)
             count, cells, touched = bins
-            n_touched = grid_mod.depth_cell_stats_serial(*pass2, count[0], cells[0], touched[0], 0)
+            fine = self._fine_buffers(spec, int(row_count.sum()))
+            n_touched, n_fine = depth_cell_stats_outline(
+                *pass2, count[0], cells[0], touched[0], spec.x0, spec.y0, 1.0 / spec.cell,
+                spec.ny, *fine,
+            )  # fmt: skip
+            fine_cells = (fine[1], fine[4], n_fine)
         else:
             with grid_mod.parallel_bands(self._n_threads):
                 n_valid = grid_mod.depth_cells(*pass1, self._n_blocks)
                 marks.append(time.perf_counter_ns())
                 n_touched = grid_mod.depth_cell_stats(*pass2, *bins, self._n_blocks)
+            fine_cells = None
         n = int(bins[0][0, bins[2][0, :n_touched]].sum())
         marks.append(time.perf_counter_ns())
 
@@ -649,7 +695,7 @@ class Pipeline:
                 view, inv_scale, zmin, zmax, rays.ray_x, rays.ray_y, m
             )
         measured = self._depth_measured(
-            view, keys_img, row_count, clusters, inv_scale, rays, m, spec
+            view, keys_img, row_count, clusters, inv_scale, rays, m, spec, fine_cells
         )
         marks.append(time.perf_counter_ns())
 
@@ -694,11 +740,21 @@ class Pipeline:
         rays: Any,
         m: npt.NDArray[np.float32],
         spec: GridSpec,
+        fine_cells: tuple[npt.NDArray[np.float32], npt.NDArray[np.int32], int] | None = None,
     ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int32]] | None:
-        """The clusters' measured points on the outline grid (:func:`depth_outline`):
-        (K, 2) base frame and (K,) detection index; None without clusters."""
+        """The clusters' measured points on the outline grid: (K, 2) base frame and (K,)
+        detection index; None without clusters. ``fine_cells``: the fine cells pass 2
+        found (:func:`depth_cell_stats_outline`: points, cell keys, count), kept where
+        their cell is in a cluster; without them (the threaded passes) a pass of its
+        own (:func:`depth_outline`)."""
         if len(clusters) == 0:
             return None
+        if fine_cells is not None:
+            fine_xy, fine_cell, n_fine = fine_cells
+            out_xy = self._buffer_at_least("outline_xy", n_fine, (2,), np.float64)
+            det = self._buffer_at_least("outline_det", n_fine, (), np.int32)
+            k = fine_outline(fine_xy, fine_cell, n_fine, clusters.cell_detection(), out_xy, det)
+            return out_xy[:k], det[:k]
         r = OUTLINE_REFINE
         nfx, nfy = spec.nx * r, spec.ny * r
         if self._outline_slot.shape != (nfx * nfy,):
