@@ -12,9 +12,10 @@ commanded velocities (a zero command whose robot still moved reported no motion)
 from __future__ import annotations
 
 import math
+from collections import deque
 from typing import Any
 
-from avoidance.safety.metrics import NO_COMMAND_SPEED
+from avoidance.safety.metrics import EMERGENCY_GUARD, NO_COMMAND_SPEED
 
 
 class RunningMotionFigures:
@@ -23,11 +24,19 @@ class RunningMotionFigures:
     repeated time are left out, as :func:`wallguard.runs.motion_figures` leaves them out.
 
     Period k is [t_k, t_k+1]: the robot moved by p_k+1 - p_k under frame k's command and
-    emergency flag (docs/safety.md, "Figures of a run").
+    emergency flag (docs/safety.md, "Figures of a run"). A period's comfort samples are
+    kept until every period within ``emergency_guard`` seconds after it is known (the
+    comfort peaks leave out the motion within that time of an emergency, either side), so
+    the memory is bounded by the guard time, not the run's length.
     """
 
-    def __init__(self, small_speed: float = 0.05) -> None:
+    def __init__(self, small_speed: float = 0.05, emergency_guard: float = EMERGENCY_GUARD) -> None:
         self.small_speed = small_speed
+        self.emergency_guard = emergency_guard
+        # periods not yet judged: (mid, half length, accel norm or None, jerk norm or None)
+        self._pending: deque[tuple[float, float, float | None, float | None]] = deque()
+        self._emergency_mids: deque[float] = deque()  # emergency periods' middles, recent
+        self._calm: deque[bool] = deque(maxlen=3)  # the last judged periods, calm or not
         self.n = 0
         self._t = 0.0
         self._p = (0.0, 0.0)
@@ -38,7 +47,6 @@ class RunningMotionFigures:
         self._speed = 0.0
         self._accel: tuple[float, float] | None = None
         self._accel_t = 0.0
-        self._accel_emergency = False  # the period before the last one was an emergency's
         self.comfort_accel = 0.0
         self.comfort_jerk = 0.0
         self._jerk_sq = 0.0
@@ -96,28 +104,52 @@ class RunningMotionFigures:
             self.unintended += max(-along, 0.0)
         elif not (self._u is not None and speed < self._speed - 1e-9):
             self.unintended += math.hypot(*step)
+        accel_norm: float | None = None
+        jerk_norm: float | None = None
         if self._u is not None:
             span = mid - self._mid
             accel = ((u[0] - self._u[0]) / span, (u[1] - self._u[1]) / span)
             accel_t = 0.5 * (mid + self._mid)
-            if not emergency:
-                self.comfort_accel = max(self.comfort_accel, math.hypot(*accel))
+            accel_norm = math.hypot(*accel)
             if self._accel is not None:
                 span = accel_t - self._accel_t
-                jerk = math.hypot(
+                jerk_norm = math.hypot(
                     (accel[0] - self._accel[0]) / span, (accel[1] - self._accel[1]) / span
                 )
-                self._jerk_sq += jerk * jerk
+                self._jerk_sq += jerk_norm * jerk_norm
                 self._jerks += 1
-                if not emergency and not self._accel_emergency:
-                    self.comfort_jerk = max(self.comfort_jerk, jerk)
             self._accel, self._accel_t = accel, accel_t
-            self._accel_emergency = emergency
         self._u, self._mid, self._speed = u, mid, speed
+        if emergency:
+            self._emergency_mids.append(mid)
+        self._pending.append((mid, 0.5 * dt, accel_norm, jerk_norm))
+        self._judge(mid)
+
+    def _judge(self, now: float | None) -> None:
+        """Judge the pending periods whose guard time after them has passed by ``now``
+        (the latest period's middle; None: all, the run is over): a period is calm when no
+        emergency period's middle lies within the guard (and half its length) of its own;
+        an acceleration counts when both its periods are calm, a jerk when all three are."""
+        guard = self.emergency_guard
+        while self._pending:
+            mid, half, accel_norm, jerk_norm = self._pending[0]
+            if now is not None and now - mid <= guard + half:
+                break
+            self._pending.popleft()
+            while self._emergency_mids and self._emergency_mids[0] < mid - guard - half - 1.0:
+                self._emergency_mids.popleft()  # too old to matter for what comes
+            calm = not any(abs(e - mid) <= guard + half for e in self._emergency_mids)
+            self._calm.append(calm)
+            flags = list(self._calm)
+            if accel_norm is not None and len(flags) >= 2 and flags[-1] and flags[-2]:
+                self.comfort_accel = max(self.comfort_accel, accel_norm)
+            if jerk_norm is not None and len(flags) >= 3 and all(flags[-3:]):
+                self.comfort_jerk = max(self.comfort_jerk, jerk_norm)
 
     def figures(self) -> dict[str, float | int]:
         """comfort_max_accel_mps2, comfort_max_jerk_mps3, rms_jerk_mps3, emergency_events,
         emergency_time_s, unintended_motion_m, intervention."""
+        self._judge(None)
         return {
             "comfort_max_accel_mps2": self.comfort_accel,
             "comfort_max_jerk_mps3": self.comfort_jerk,

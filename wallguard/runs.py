@@ -400,13 +400,8 @@ def motion_figures(trajectory: FloatArray, ticks: list[Tick] | None = None) -> d
     if ticks:
         kept = [k for k, tick in enumerate(ticks) if k == 0 or tick.t > ticks[k - 1].t]
         times = np.array([ticks[k].t for k in kept], dtype=np.float64)
-        poses = np.array(
-            [
-                (ticks[k].true_pose if ticks[k].true_pose is not None else ticks[k].pose)[:2]
-                for k in kept
-            ],
-            dtype=np.float64,
-        ).reshape(-1, 2)
+        where = [ticks[k].true_pose or ticks[k].pose for k in kept]
+        poses = np.array([(p[0], p[1]) for p in where], dtype=np.float64).reshape(-1, 2)
         op = np.array([ticks[k].nominal for k in kept], dtype=np.float64).reshape(-1, 2)
         out = np.array([ticks[k].velocity for k in kept], dtype=np.float64).reshape(-1, 2)
         flags = np.array([ticks[k].emergency for k in kept], dtype=bool)

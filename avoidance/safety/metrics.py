@@ -116,6 +116,11 @@ def executed_velocities(t: npt.ArrayLike, positions: npt.ArrayLike) -> FloatArra
     return np.asarray(np.diff(xy, axis=0) / np.diff(times)[:, None])
 
 
+#: Seconds either side of an emergency period whose motion the comfort peaks leave out
+#: (the evaluation's report says the same: wallguard.evaluation.metrics).
+EMERGENCY_GUARD = 0.5
+
+
 def motion_summary(
     t: npt.ArrayLike,
     positions: npt.ArrayLike,
@@ -124,8 +129,14 @@ def motion_summary(
     emergency: npt.ArrayLike,
     *,
     small_speed: float = 0.05,
+    emergency_guard: float = EMERGENCY_GUARD,
 ) -> dict[str, float | int]:
     """The run's comfort and intent figures from the motion it made (module docstring).
+
+    The comfort peaks leave out every period within ``emergency_guard`` seconds of a
+    period whose output was an emergency, on either side: a drive with a response time
+    goes on braking hard for a while after the emergency command, and comes into it over
+    the periods before.
 
     Args:
         t: (N,) seconds, strictly increasing: the frame times.
@@ -176,9 +187,15 @@ def motion_summary(
     )
     accel_norm = np.hypot(accel[:, 0], accel[:, 1])
     jerk_norm = np.hypot(jerk[:, 0], jerk[:, 1])
+    # a period is calm when no emergency period lies within the guard time of it
+    calm = ~period_emergency
+    if period_emergency.any() and emergency_guard > 0.0:
+        flagged = mid[period_emergency]
+        near = np.abs(mid[:, None] - flagged[None, :]) <= emergency_guard + 0.5 * dt[:, None]
+        calm = ~near.any(axis=1)
     # accel j uses periods j, j+1; jerk j uses periods j, j+1, j+2
-    accel_calm = ~period_emergency[1:]
-    jerk_calm = ~period_emergency[1:-1] & ~period_emergency[2:]
+    accel_calm = calm[1:] & calm[:-1] if len(calm) > 1 else np.zeros(0, dtype=bool)
+    jerk_calm = accel_calm[1:] & accel_calm[:-1] if len(accel_calm) > 1 else np.zeros(0, dtype=bool)
 
     starts = int(emerg[0]) + int(np.count_nonzero(emerg[1:] & ~emerg[:-1])) if n else 0
     emergency_time = float(dt[period_emergency].sum())
@@ -212,4 +229,4 @@ def motion_summary(
     }
 
 
-__all__ = ["NO_COMMAND_SPEED", "executed_velocities", "motion_summary", "safety_summary"]
+__all__ = ["EMERGENCY_GUARD", "NO_COMMAND_SPEED", "executed_velocities", "motion_summary", "safety_summary"]

@@ -48,8 +48,9 @@ FloatArray = npt.NDArray[np.float64]
 
 #: Clearance under which a robot counts as "in danger", metres (CrowdNav).
 DANGER_DISTANCE = 0.2
-#: Time either side of an emergency left out of the comfort peaks, seconds.
-EMERGENCY_GUARD = 0.5
+#: Time either side of an emergency left out of the comfort peaks, seconds (the one
+#: value every summary uses).
+from avoidance.safety.metrics import EMERGENCY_GUARD  # noqa: E402
 
 RATE_FIELDS = ("success", "collision", "collision_at_rest", "timeout")
 MEAN_FIELDS = (

@@ -225,80 +225,6 @@ class OutlinePerceiver:
         return replace(perceived, guard_points_world=points)
 
 
-class RunningSafetyFigures:
-    """The safety figures of :func:`avoidance.safety.safety_summary`, kept as a run goes
-    (bounded memory: a live run of any length). Call it with every tick (its ``t``,
-    ``nominal``, ``velocity`` and ``emergency``); :meth:`figures` gives the same keys and
-    values ``safety_summary`` gives for the whole series (ticks with a repeated time are
-    left out, as :func:`wallguard.sim.tick_safety_summary` leaves them out)."""
-
-    def __init__(self, small_speed: float = 0.05) -> None:
-        self.small_speed = small_speed
-        self.n = 0
-        self._t = 0.0
-        self._out = np.zeros(2)
-        self._accel: FloatArray | None = None
-        self._emergency = False
-        self.comfort_accel = 0.0
-        self.comfort_jerk = 0.0
-        self._jerk_sq = 0.0
-        self._jerks = 0
-        self.events = 0
-        self.emergency_time = 0.0
-        self.unintended = 0.0
-        self._deviation = 0.0
-
-    def __call__(self, tick: Any) -> None:
-        from avoidance.safety import NO_COMMAND_SPEED
-
-        t = float(tick.t)
-        if self.n and not t > self._t:
-            return
-        op = np.asarray(tick.nominal, dtype=np.float64).reshape(2)
-        out = np.asarray(tick.velocity, dtype=np.float64).reshape(2)
-        emergency = bool(tick.emergency)
-        self._deviation += float(np.hypot(*(out - op))) / max(
-            float(np.hypot(*op)), self.small_speed
-        )
-        if self.n == 0:
-            self.events += int(emergency)
-        else:
-            dt = t - self._t
-            accel = (out - self._out) / dt
-            if not emergency:
-                self.comfort_accel = max(self.comfort_accel, float(np.hypot(*accel)))
-            if self._accel is not None:
-                jerk = float(np.hypot(*((accel - self._accel) / dt)))
-                self._jerk_sq += jerk * jerk
-                self._jerks += 1
-                if not emergency and not self._emergency:
-                    self.comfort_jerk = max(self.comfort_jerk, jerk)
-            self._accel = accel
-            self.events += int(emergency and not self._emergency)
-            self.emergency_time += dt if emergency else 0.0
-            speed_cmd = float(np.hypot(*op))
-            speed_out = float(np.hypot(*out))
-            if speed_cmd > NO_COMMAND_SPEED:
-                self.unintended += max(-float(out @ (op / speed_cmd)), 0.0) * dt
-            elif not speed_out < float(np.hypot(*self._out)) - 1e-9:
-                self.unintended += speed_out * dt
-        self.n += 1
-        self._t, self._out, self._emergency = t, out, emergency
-
-    def figures(self) -> dict[str, float | int]:
-        """comfort_max_accel_mps2, comfort_max_jerk_mps3, rms_jerk_mps3, emergency_events,
-        emergency_time_s, unintended_motion_m, intervention."""
-        return {
-            "comfort_max_accel_mps2": self.comfort_accel,
-            "comfort_max_jerk_mps3": self.comfort_jerk,
-            "rms_jerk_mps3": math.sqrt(self._jerk_sq / self._jerks) if self._jerks else 0.0,
-            "emergency_events": self.events,
-            "emergency_time_s": self.emergency_time,
-            "unintended_motion_m": self.unintended,
-            "intervention": self._deviation / self.n if self.n else 0.0,
-        }
-
-
 def footprint_clearances(
     scene: Scene, profile: RobotProfile, poses: FloatArray, times: FloatArray
 ) -> FloatArray:
@@ -373,7 +299,6 @@ __all__ = [
     "FootprintPoints",
     "Guarding",
     "OutlinePerceiver",
-    "RunningSafetyFigures",
     "footprint_clearances",
     "guarding_for",
     "needs_outline",
