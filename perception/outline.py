@@ -402,6 +402,25 @@ def _is_in(value: int, sorted_ids: Any) -> bool:
     return lo < sorted_ids.shape[0] and sorted_ids[lo] == value
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _deep_in_image(camera: Any, x: float, y: float, z: float) -> bool:
+    """Whether the base-frame point (x, y, z) projects inside the image, at least 1e-3
+    pixel from its edges, at a depth 1 um inside the near and far limits (``camera`` as
+    for :func:`_memory_keep`)."""
+    dx = x - camera[9]
+    dy = y - camera[10]
+    dz = z - camera[11]
+    # optical = R^T (p - t)
+    qx = camera[0] * dx + camera[3] * dy + camera[6] * dz
+    qy = camera[1] * dx + camera[4] * dy + camera[7] * dz
+    qz = camera[2] * dx + camera[5] * dy + camera[8] * dz
+    if not (qz > camera[18] + 1e-6 and qz < camera[19] - 1e-6):
+        return False
+    u = camera[12] * qx / qz + camera[14]
+    v = camera[13] * qy / qz + camera[15]
+    return -0.5 + 1e-3 < u < camera[16] - 1e-3 and -0.5 + 1e-3 < v < camera[17] - 1e-3
+
+
 @nb.njit(cache=True, nogil=True)
 def _memory_keep(
     owner: Any,
@@ -414,6 +433,7 @@ def _memory_keep(
     axes: Any,
     v_lo: Any,
     v_hi: Any,
+    camera: Any,
     keep: Any,
 ) -> int:
     """``keep[i]`` for rows [0, n): young enough (``t - time seen <= memory_s``), owner in
@@ -422,7 +442,12 @@ def _memory_keep(
     :func:`perception.visibility._boxes_meet` on the vertical segment (x, y, z low) -
     (x, y, z high), with the same arithmetic (for a segment the box's x and y half sizes
     are 0 and its centre is (x, y, (z low + z high) / 2) exactly). ``mode`` 0: the view is
-    tested by the caller. Returns the number kept."""
+    tested by the caller. Returns the number kept.
+
+    ``camera`` ((20,) float64, :func:`_camera_pack`; empty for none): a segment whose
+    middle or an end projects inside the image, 1e-3 pixel and 1 um in depth from its
+    edges, has a point strictly inside the view volume, so no axis separates it and the
+    separating-axis test would say it meets the view: the test is skipped for it."""
     kept = 0
     last_owner = -(2**62)
     last_alive = False
@@ -441,8 +466,13 @@ def _memory_keep(
             zh = rows[i, _MZHI]
             zm = 0.5 * (zl + zh)
             zr = 0.5 * (zh - zl)
+            deep = camera.shape[0] > 0 and (
+                _deep_in_image(camera, x, y, zm)
+                or _deep_in_image(camera, x, y, zl)
+                or _deep_in_image(camera, x, y, zh)
+            )
             meets = True
-            for a in range(axes.shape[0]):
+            for a in range(0 if deep else axes.shape[0]):
                 cc = x * axes[a, 0] + y * axes[a, 1] + zm * axes[a, 2]
                 r = zr * abs(axes[a, 2])
                 if cc + r < v_lo[a] or cc - r > v_hi[a]:
@@ -556,6 +586,29 @@ def take_measured(
     return k
 
 
+_NO_CAMERA = np.zeros(0)
+
+
+def _camera_pack(view: Any) -> FloatArray:
+    """(20,) float64 the projection of a camera view for :func:`_memory_keep`: rotation
+    (9, row-major), translation (3), fx, fy, cx, cy, W - 0.5, H - 0.5, near, far depth;
+    empty when the view has no intrinsics (only its separating axes are used then)."""
+    intrinsics = getattr(view, "intrinsics", None)
+    optical2base = getattr(view, "optical2base", None)
+    if intrinsics is None or optical2base is None:
+        return _NO_CAMERA
+    t = np.asarray(optical2base, dtype=np.float64)
+    i = intrinsics
+    near = max(float(view.min_range), 1e-6)  # as CameraView.of builds the volume
+    return np.concatenate(
+        [
+            t[:3, :3].reshape(-1),
+            t[:3, 3],
+            [i.fx, i.fy, i.cx, i.cy, i.width - 0.5, i.height - 0.5, near, float(view.max_range)],
+        ]
+    )
+
+
 class OutlineMemory:
     """The outline points of tracks out of view (see the module docstring), base frame.
 
@@ -624,7 +677,7 @@ class OutlineMemory:
             axes, v_lo, v_hi = np.zeros((0, 3)), np.zeros(0), np.zeros(0)
         kept = _memory_keep(
             self._owner, self._rows, n, float(t), self.memory_s, ids, 1 if camera else 0,
-            axes, v_lo, v_hi, keep,
+            axes, v_lo, v_hi, _camera_pack(view) if camera else _NO_CAMERA, keep,
         )  # fmt: skip
         if kept and not camera:
             rows = np.flatnonzero(keep[:n])

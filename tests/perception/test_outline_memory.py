@@ -84,7 +84,8 @@ def test_the_compiled_memory_matches_the_reference_row_for_row(view_kind):
         k = int(rng.integers(0, 400))
         owner = rng.integers(1, 12, k)
         points = rng.uniform(-4.0, 4.0, (k, 2))
-        z_low, z_high = rng.uniform(0.0, 0.5, k), rng.uniform(0.5, 1.5, k)
+        # tall segments too: some cross the view with their ends and middle outside it
+        z_low, z_high = rng.uniform(-1.5, 0.5, k), rng.uniform(0.5, 4.0, k)
         if step % 2:
             mine.add(owner, points, z_low, z_high, t)
         else:  # add_owned leaves out the hazards' points (owner -1)
