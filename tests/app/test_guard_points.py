@@ -250,3 +250,26 @@ def test_the_scene_outlines_skip_far_chunks_and_give_what_every_point_measured_g
         assert np.allclose(np.hypot(*(got.points[moving] - (-3.0 + 1.2 * t, 0.5 + 0.1 * t)).T), 0.3)
         partial += int(len(got.points) < len(outlines.points))
     assert partial > 0  # some poses had outline points out of reach
+
+
+def test_the_bucket_selection_is_a_stable_sort_cut_at_the_bound():
+    """nearest_of against numpy's stable argsort: spread gaps, ties, every gap but one in
+    a nanometre (one bucket: the merge-sort path), a single entry, bounds 1 to all."""
+    from wallguard.runtime.geometry_kernels import nearest_of
+
+    rng = np.random.default_rng(1)
+    cases = [
+        rng.uniform(-0.3, 3.0, 3000),
+        np.round(rng.uniform(0.0, 3.0, 3000), 2),
+        np.r_[rng.uniform(0.0, 1e-9, 2999), 5.0],
+        np.zeros(500),
+        rng.exponential(0.1, 9000),
+        np.array([1.0]),
+    ]
+    for gaps in cases:
+        for bound in (1, 40, 2000, 10**9):
+            index = np.arange(len(gaps), dtype=np.int64) * 3
+            got_index, got_gaps = nearest_of(index.copy(), gaps.copy(), len(gaps), bound)
+            order = np.argsort(gaps, kind="stable")[:bound]
+            assert np.array_equal(got_index, index[order])
+            assert np.array_equal(got_gaps, gaps[order])

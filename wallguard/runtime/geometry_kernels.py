@@ -160,24 +160,73 @@ def _box_gap(qx: float, qy: float) -> float:
     return max(qx, qy)
 
 
+#: Buckets larger than this are sorted by a merge sort, smaller ones by insertion.
+_INSERTION_MAX = 32
+
+
 @nb.njit(cache=True, nogil=True)
 def nearest_of(
     index: npt.NDArray[np.int64], gaps: FloatArray, n: int, max_points: int
 ) -> tuple[npt.NDArray[np.int64], FloatArray]:
-    """The ``max_points`` entries of [0, n) with the smallest ``gaps``, nearest first
-    (equal gaps in the order of ``index``): those up to the ``max_points``-th smallest gap
-    (a partition, linear), then only they sorted. ``index`` and ``gaps`` are scratch."""
-    if n > max_points:
-        threshold = np.partition(gaps[:n], max_points - 1)[max_points - 1]
-        m = 0
-        for k in range(n):
-            if gaps[k] <= threshold:
-                index[m] = index[k]
-                gaps[m] = gaps[k]
-                m += 1
-        n = m
-    order = np.argsort(gaps[:n], kind="mergesort")[:max_points]
-    return index[:n][order], gaps[:n][order]
+    """The ``max_points`` entries of [0, n) with the smallest ``gaps``, nearest first,
+    equal gaps in the order of entry (a stable sort): their ``index`` and gap.
+
+    A bucket sort: about n / 4 buckets of equal width between the least and the largest
+    gap (the bucket is a non-decreasing function of the gap, so bucket order is gap
+    order), filled in entry order, then each bucket up to the ``max_points``-th entry
+    sorted (insertion, or a stable merge sort for a bucket of more than
+    :data:`_INSERTION_MAX`): linear for spread gaps, never worse than a merge sort."""
+    k = min(n, max_points)
+    if n == 0:
+        return np.empty(0, dtype=np.int64), np.empty(0)
+    lo = gaps[0]
+    hi = gaps[0]
+    for i in range(1, n):
+        lo = min(lo, gaps[i])
+        hi = max(hi, gaps[i])
+    n_buckets = max(1, n // 4)
+    span = hi - lo
+    scale = n_buckets / span if span > 0.0 else 0.0
+    top = n_buckets - 1
+    bucket = np.empty(n, dtype=np.int64)
+    start = np.zeros(n_buckets + 1, dtype=np.int64)
+    for i in range(n):
+        f = (gaps[i] - lo) * scale
+        b = top if not (f < top) else int(f)
+        bucket[i] = b
+        start[b + 1] += 1
+    for b in range(n_buckets):
+        start[b + 1] += start[b]
+    fill = start[:-1].copy()
+    sorted_index = np.empty(n, dtype=np.int64)
+    sorted_gaps = np.empty(n)
+    for i in range(n):
+        b = bucket[i]
+        at = fill[b]
+        sorted_index[at] = index[i]
+        sorted_gaps[at] = gaps[i]
+        fill[b] = at + 1
+    for b in range(n_buckets):
+        s0 = start[b]
+        s1 = start[b + 1]
+        if s0 >= k:
+            break
+        if s1 - s0 > _INSERTION_MAX:
+            order = np.argsort(sorted_gaps[s0:s1], kind="mergesort")
+            sorted_index[s0:s1] = sorted_index[s0:s1][order]
+            sorted_gaps[s0:s1] = sorted_gaps[s0:s1][order]
+            continue
+        for i in range(s0 + 1, s1):
+            g = sorted_gaps[i]
+            j = sorted_index[i]
+            q = i - 1
+            while q >= s0 and sorted_gaps[q] > g:
+                sorted_gaps[q + 1] = sorted_gaps[q]
+                sorted_index[q + 1] = sorted_index[q]
+                q -= 1
+            sorted_gaps[q + 1] = g
+            sorted_index[q + 1] = j
+    return sorted_index[:k].copy(), sorted_gaps[:k].copy()
 
 
 @nb.njit(cache=True, nogil=True)
