@@ -2,8 +2,8 @@
 admissible, in the order it prefers them (docs/safety.md §1, "Choosing").
 
 The layer's motion check (:mod:`avoidance.safety.motion`) says whether a command is safe.
-When the walls' command is not, cutting it along its own path stops a robot in front of
-anything it is driven at, while its operator points past it. Instead the layer samples the
+When the walls' command is not, cutting it along its own path is one way out; the layer
+instead samples the
 motions the drive can make (a differential drive's (v, omega), a point mass's (vx, vy)
 with its heading turn), keeps those the operator's intent allows, orders them by how close
 they come to the walls' command, and takes the first one the check admits.
@@ -14,8 +14,7 @@ angle between p_c and p_t, plus half the relative difference of their lengths, p
 fifth of the heading error after the lookahead (over pi). A motion that makes no progress
 (|p_c| below 5 % of |p_t|) is given the angle pi/2 + 0.1 if it turns, pi/2 + 0.2 if it is a
 stop: every motion up to 90 degrees off the walls' direction comes before turning in place,
-and turning in place comes before standing still, so a robot in front of a wall turns and
-drives along it rather than wait there.
+and turning in place comes before standing still.
 
 **Intent** (docs/safety.md §2). With no command, only the stop (unless ``yield``). Otherwise
 no motion against the command: a differential drive moves forward only while its heading

@@ -37,9 +37,8 @@ _TWO_PI = 2.0 * math.pi
 #: cos of the largest angle (rad) between two directions that count as the same one.
 ALIGNED = math.cos(1e-3)
 #: A period whose commanded acceleration or jerk exceeds the comfort limits by more than
-#: this factor is an emergency (docs/safety.md §3: the drive's response smooths what is
-#: below it; the executed motion's figures hold the limits within 1.05 x).
-COMFORT_TOLERANCE = 1.5
+#: this factor is an emergency (docs/safety.md §3).
+COMFORT_TOLERANCE = 1.05
 
 
 @nb.njit(cache=True, nogil=True)

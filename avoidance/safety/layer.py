@@ -60,7 +60,7 @@ FloatArray = npt.NDArray[np.float64]
 ALIGNED = math.cos(1e-3)
 #: A period whose commanded acceleration or jerk exceeds the comfort limits by more than
 #: this factor is an emergency (docs/safety.md §3; the kernel's own copy must be equal).
-COMFORT_TOLERANCE = 1.5
+COMFORT_TOLERANCE = 1.05
 #: Speeds below this (m/s) are no motion.
 SMALL_SPEED = 1e-6
 #: How finely the sideways part is shortened to reach seen space (steps from 1 to 0).
@@ -164,9 +164,7 @@ class SafetyLayer:
         footprint off every reported point (:class:`~avoidance.safety.motion.MotionCheck`);
         else the admissible motion closest to it that the operator's intent allows
         (:func:`avoidance.safety.choose.candidates`: turning, arcs along what is in the
-        way, slower), or a stop when none is. A robot the walls hold still (its command a
-        stop) while its operator points elsewhere is offered the same choice, towards the
-        operator's command. Without ``request.operator_velocity`` the command is only cut
+        way, slower), or a stop when none is. A stop is kept as it is. Without ``request.operator_velocity`` the command is only cut
         along its own path (:data:`ADMIT_SCALES`). A motion beyond one period's comfort
         change is an emergency; after any choice the layer's comfort state restarts from
         the motion kept."""
@@ -205,13 +203,12 @@ class SafetyLayer:
         to_base = np.array(((c, -s), (s, c)))
         base = np.ascontiguousarray((points - (x, y)) @ to_base)  # world -> base
         asked = operator @ to_base if operator is not None else None
-        wants = asked is not None and float(np.hypot(*asked)) > SMALL_SPEED
-        stop = not np.any(command)
-        if not stop or not wants:
-            whole = float(check.slack(state, command[None, :], hold, base)[0])
-            if whole >= 0.0 or stop:
-                self._last_command = command.copy()
-                return MotionDecision(command=command.copy(), admissible=whole >= 0.0, slack=whole)
+        whole = float(check.slack(state, command[None, :], hold, base)[0])
+        if whole >= 0.0 or not np.any(command):
+            # a stop stays a stop: the walls or the stopping rule hold the robot (moving
+            # off again from rest is the shaping's, jerk-limited, not a choice here)
+            self._last_command = command.copy()
+            return MotionDecision(command=command.copy(), admissible=whole >= 0.0, slack=whole)
         if asked is None:
             slacks = check.slack(state, ADMIT_SCALES[:, None] * command[None, :], hold, base)
             ok = np.flatnonzero(slacks >= 0.0)
@@ -219,10 +216,9 @@ class SafetyLayer:
             return self._kept(
                 command * float(ADMIT_SCALES[k]), command, c, s, bool(len(ok)), True, float(slacks[k])
             )
-        target = command if not stop else self._towards(asked, holonomic)
         limits = self.profile.limits
         options = candidates(
-            target,
+            command,
             self._last_command,
             asked,
             holonomic=holonomic,
@@ -234,26 +230,12 @@ class SafetyLayer:
             hold=hold,
             sectors=self._sectors(request.seen_sectors),
             yield_=self.profile.safety.yield_,
-            towards=asked if stop else None,
         )
         index, slack = check.first_admissible(state, options.twists, hold, base)
         if index < 0:
             return self._kept(np.zeros(3), command, c, s, False, True, slack)
         kept = options.twists[index]
         return self._kept(kept, command, c, s, True, not bool(options.comfortable[index]), slack)
-
-    def _towards(self, asked: FloatArray, holonomic: bool) -> FloatArray:
-        """(3,) the twist that heads for the operator's command ``asked`` (base frame):
-        the command itself for a point mass; for a differential drive its forward part
-        and a turn towards its bearing (within the yaw-rate limit)."""
-        speed = float(np.hypot(*asked))
-        if holonomic:
-            return np.array((asked[0], asked[1], 0.0))
-        bearing = math.atan2(asked[1], asked[0])
-        limit = self.profile.limits.max_angular_speed
-        return np.array(
-            (speed * max(math.cos(bearing), 0.0), 0.0, min(max(2.0 * bearing, -limit), limit))
-        )
 
     def _kept(
         self,
