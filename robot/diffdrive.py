@@ -143,6 +143,16 @@ def ramp_segments(
     return segments
 
 
+def _check_step(where: str, v_left: float, v_right: float, dt: float) -> None:
+    """A step's wheel commands (m/s) must be finite and its ``dt`` a number of seconds > 0."""
+    if not (math.isfinite(dt) and dt > 0):
+        message = f"{where}: dt must be a finite number > 0, got {dt!r}"
+        raise ParameterError(message)
+    if not (math.isfinite(v_left) and math.isfinite(v_right)):
+        message = f"{where}: wheel commands must be finite, got v_left={v_left!r}, v_right={v_right!r}"
+        raise ParameterError(message)
+
+
 class DiffDriveRobot:
     """A simulated differential drive: commanded wheel speeds in, pose out.
 
@@ -175,15 +185,7 @@ class DiffDriveRobot:
 
     def step(self, v_left_cmd: float, v_right_cmd: float, dt: float) -> DiffDriveState:
         """Advance ``dt`` seconds with the commanded wheel speeds (m/s); the new state."""
-        if not (math.isfinite(dt) and dt > 0):
-            message = f"DiffDriveRobot.step: dt must be a finite number > 0, got {dt!r}"
-            raise ParameterError(message)
-        if not (math.isfinite(v_left_cmd) and math.isfinite(v_right_cmd)):
-            message = (
-                f"DiffDriveRobot.step: wheel commands must be finite, "
-                f"got v_left={v_left_cmd!r}, v_right={v_right_cmd!r}"
-            )
-            raise ParameterError(message)
+        _check_step("DiffDriveRobot.step", v_left_cmd, v_right_cmd, dt)
         p = self.params
         s = self._state
         command = saturate_wheels(v_left_cmd, v_right_cmd, p.max_wheel_speed)
@@ -209,15 +211,7 @@ class DiffDriveRobot:
         deceleration and yaw-acceleration limits on (v, omega) scaled together), the
         command first saturated to ``max_wheel_speed`` (both wheels together). The pose
         moves along the exact arc of the step's mean (v, omega)."""
-        if not (math.isfinite(dt) and dt > 0):
-            message = f"DiffDriveRobot.step_response: dt must be a finite number > 0, got {dt!r}"
-            raise ParameterError(message)
-        if not (math.isfinite(v_left_cmd) and math.isfinite(v_right_cmd)):
-            message = (
-                f"DiffDriveRobot.step_response: wheel commands must be finite, "
-                f"got v_left={v_left_cmd!r}, v_right={v_right_cmd!r}"
-            )
-            raise ParameterError(message)
+        _check_step("DiffDriveRobot.step_response", v_left_cmd, v_right_cmd, dt)
         p = self.params
         s = self._state
         left, right = saturate_wheels(v_left_cmd, v_right_cmd, p.max_wheel_speed)

@@ -254,6 +254,27 @@ def slack_one(
 
 
 @nb.njit(cache=True, nogil=True)
+def _workspace(
+    params: FloatArray, points: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, npt.NDArray[np.int64]]:
+    """Each point's boundary distance now, and the work space of :func:`slack_one`."""
+    n_points = points.shape[0]
+    start = np.empty(n_points)
+    for j in range(n_points):
+        start[j] = _distance(params, 0.0, 0.0, 1.0, 0.0, points[j, 0], points[j, 1])
+    size = int(params[K_HORIZON] / params[K_STEP]) + 2
+    return (
+        start,
+        np.empty((size, 3)),
+        np.empty(size),
+        np.empty(n_points),
+        np.empty(n_points),
+        np.empty(n_points),
+        np.empty(n_points, dtype=np.int64),
+    )
+
+
+@nb.njit(cache=True, nogil=True)
 def slack_many(
     params: FloatArray,
     state: FloatArray,
@@ -263,17 +284,7 @@ def slack_many(
     out: FloatArray,
 ) -> None:
     """``out[i]``: the slack of ``commands[i]`` ((C, 3) body twists) from ``state`` (3,)."""
-    n_points = points.shape[0]
-    start = np.empty(n_points)
-    for j in range(n_points):
-        start[j] = _distance(params, 0.0, 0.0, 1.0, 0.0, points[j, 0], points[j, 1])
-    size = int(params[K_HORIZON] / params[K_STEP]) + 2
-    poses = np.empty((size, 3))
-    gaps = np.empty(size)
-    previous = np.empty(n_points)
-    last = np.empty(n_points)
-    since = np.empty(n_points)
-    active = np.empty(n_points, dtype=np.int64)
+    start, poses, gaps, previous, last, since, active = _workspace(params, points)
     for i in range(commands.shape[0]):
         out[i] = slack_one(
             params, state, commands[i], hold, points, start, poses, gaps, previous, last, since, active
@@ -290,17 +301,7 @@ def first_admissible(
 ) -> tuple[int, float]:
     """(index, slack) of the first of ``commands`` ((C, 3) body twists, in the order of
     preference) whose slack is >= 0; (-1, -inf) when none is. Stops at the first one."""
-    n_points = points.shape[0]
-    start = np.empty(n_points)
-    for j in range(n_points):
-        start[j] = _distance(params, 0.0, 0.0, 1.0, 0.0, points[j, 0], points[j, 1])
-    size = int(params[K_HORIZON] / params[K_STEP]) + 2
-    poses = np.empty((size, 3))
-    gaps = np.empty(size)
-    previous = np.empty(n_points)
-    last = np.empty(n_points)
-    since = np.empty(n_points)
-    active = np.empty(n_points, dtype=np.int64)
+    start, poses, gaps, previous, last, since, active = _workspace(params, points)
     for i in range(commands.shape[0]):
         value = slack_one(
             params, state, commands[i], hold, points, start, poses, gaps, previous, last, since, active

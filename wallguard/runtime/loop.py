@@ -639,6 +639,34 @@ class Loop:
         c, s = math.cos(pose[2]), math.sin(pose[2])
         return np.array((c * vx + s * vy, -s * vx + c * vy, omega), dtype=np.float64)
 
+    def _admit(
+        self,
+        pose: Pose,
+        command: FloatArray,
+        points: FloatArray,
+        latency: float,
+        dt: float,
+        operator: FloatArray,
+        holonomic: bool,
+    ) -> tuple[Any, FloatArray]:
+        """The guard's :meth:`admit` of a base-frame ``command`` twist (3,); (its decision,
+        the kept twist as a (3,) array)."""
+        assert self.guard is not None
+        decision = self.guard.admit(
+            MotionRequest(
+                dt=dt,
+                pose=pose,
+                state=self._state_twist(pose),
+                command=command,
+                points_world=points,
+                latency=latency,
+                holonomic=holonomic,
+                operator_velocity=operator,
+                seen_sectors=self.seen_sectors,
+            )
+        )
+        return decision, np.asarray(decision.command, dtype=np.float64).reshape(3)
+
     def _admit_wheels(
         self,
         pose: Pose,
@@ -656,19 +684,7 @@ class Loop:
         base = self.tracker.params.wheel_base
         left, right = float(wheels[0]), float(wheels[1])
         command = np.array((0.5 * (left + right), 0.0, (right - left) / base))
-        decision = self.guard.admit(
-            MotionRequest(
-                dt=dt,
-                pose=pose,
-                state=self._state_twist(pose),
-                command=command,
-                points_world=points,
-                latency=latency,
-                operator_velocity=operator,
-                seen_sectors=self.seen_sectors,
-            )
-        )
-        kept = np.asarray(decision.command, dtype=np.float64).reshape(3)
+        decision, kept = self._admit(pose, command, points, latency, dt, operator, False)
         if kept[0] == command[0] and kept[2] == command[2]:
             return (left, right), False, bool(decision.emergency)
         half = 0.5 * float(kept[2]) * base
@@ -696,20 +712,7 @@ class Loop:
         ix, iy = float(intent[0]), float(intent[1])
         turn = 0.0 if math.hypot(ix, iy) <= 1e-9 else math.remainder(math.atan2(iy, ix) - pose[2], math.tau)
         command = np.array((c * vx + s * vy, -s * vx + c * vy, turn / dt))
-        decision = self.guard.admit(
-            MotionRequest(
-                dt=dt,
-                pose=pose,
-                state=self._state_twist(pose),
-                command=command,
-                points_world=points,
-                latency=latency,
-                holonomic=True,
-                operator_velocity=operator,
-                seen_sectors=self.seen_sectors,
-            )
-        )
-        kept = np.asarray(decision.command, dtype=np.float64).reshape(3)
+        decision, kept = self._admit(pose, command, points, latency, dt, operator, True)
         if kept[0] == command[0] and kept[1] == command[1] and kept[2] == command[2]:
             return velocity, intent, False, bool(decision.emergency)
         heading = pose[2] + float(kept[2]) * dt
