@@ -403,22 +403,22 @@ def _is_in(value: int, sorted_ids: Any) -> bool:
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _deep_in_image(camera: Any, x: float, y: float, z: float) -> bool:
-    """Whether the base-frame point (x, y, z) projects inside the image, at least 1e-3
-    pixel from its edges, at a depth 1 um inside the near and far limits (``camera`` as
-    for :func:`_memory_keep`)."""
-    dx = x - camera[9]
-    dy = y - camera[10]
-    dz = z - camera[11]
-    # optical = R^T (p - t)
-    qx = camera[0] * dx + camera[3] * dy + camera[6] * dz
-    qy = camera[1] * dx + camera[4] * dy + camera[7] * dz
-    qz = camera[2] * dx + camera[5] * dy + camera[8] * dz
-    if not (qz > camera[18] + 1e-6 and qz < camera[19] - 1e-6):
-        return False
-    u = camera[12] * qx / qz + camera[14]
-    v = camera[13] * qy / qz + camera[15]
-    return -0.5 + 1e-3 < u < camera[16] - 1e-3 and -0.5 + 1e-3 < v < camera[17] - 1e-3
+def _deep_in_image(camera: Any, ax: float, ay: float, az: float, z: float) -> bool:
+    """Whether the base-frame point (x, y, z) projects inside the image, 1e-3 pixel from
+    its edges, at a depth 1 um inside the near and far limits. (ax, ay, az): the point
+    (x, y, 0) in the optical frame; ``camera`` as :func:`_camera_pack` gives it. The
+    image test is done without division (u within the bounds times the depth)."""
+    qx = ax + z * camera[6]
+    qy = ay + z * camera[7]
+    qz = az + z * camera[8]
+    return (
+        qz > camera[18]
+        and qz < camera[19]
+        and qx > camera[12] * qz
+        and qx < camera[13] * qz
+        and qy > camera[14] * qz
+        and qy < camera[15] * qz
+    )
 
 
 @nb.njit(cache=True, nogil=True)
@@ -466,11 +466,20 @@ def _memory_keep(
             zh = rows[i, _MZHI]
             zm = 0.5 * (zl + zh)
             zr = 0.5 * (zh - zl)
-            deep = camera.shape[0] > 0 and (
-                _deep_in_image(camera, x, y, zm)
-                or _deep_in_image(camera, x, y, zl)
-                or _deep_in_image(camera, x, y, zh)
-            )
+            deep = False
+            if camera.shape[0] > 0:
+                dx = x - camera[9]
+                dy = y - camera[10]
+                dz = -camera[11]
+                # the optical frame: R^T (p - t), R row-major in camera[0:9]
+                ox = camera[0] * dx + camera[3] * dy + camera[6] * dz
+                oy = camera[1] * dx + camera[4] * dy + camera[7] * dz
+                oz = camera[2] * dx + camera[5] * dy + camera[8] * dz
+                deep = (
+                    _deep_in_image(camera, ox, oy, oz, zm)
+                    or _deep_in_image(camera, ox, oy, oz, zl)
+                    or _deep_in_image(camera, ox, oy, oz, zh)
+                )
             meets = True
             for a in range(0 if deep else axes.shape[0]):
                 cc = x * axes[a, 0] + y * axes[a, 1] + zm * axes[a, 2]
@@ -590,9 +599,11 @@ _NO_CAMERA = np.zeros(0)
 
 
 def _camera_pack(view: Any) -> FloatArray:
-    """(20,) float64 the projection of a camera view for :func:`_memory_keep`: rotation
-    (9, row-major), translation (3), fx, fy, cx, cy, W - 0.5, H - 0.5, near, far depth;
-    empty when the view has no intrinsics (only its separating axes are used then)."""
+    """(20,) float64 the projection of a camera view for :func:`_memory_keep`: the
+    optical -> base rotation R (9, row-major) and translation (3); the image's x / z and
+    y / z bounds 1e-3 pixel inside its edges (4); 2 unused; the depths 1 um inside the
+    near and far limits (2). Empty when the view has no intrinsics (only its separating
+    axes are used then)."""
     intrinsics = getattr(view, "intrinsics", None)
     optical2base = getattr(view, "optical2base", None)
     if intrinsics is None or optical2base is None:
@@ -600,11 +611,19 @@ def _camera_pack(view: Any) -> FloatArray:
     t = np.asarray(optical2base, dtype=np.float64)
     i = intrinsics
     near = max(float(view.min_range), 1e-6)  # as CameraView.of builds the volume
+    margin = 1e-3  # pixels
+    bounds = [
+        (-0.5 + margin - i.cx) / i.fx,
+        (i.width - 0.5 - margin - i.cx) / i.fx,
+        (-0.5 + margin - i.cy) / i.fy,
+        (i.height - 0.5 - margin - i.cy) / i.fy,
+    ]
     return np.concatenate(
         [
             t[:3, :3].reshape(-1),
             t[:3, 3],
-            [i.fx, i.fy, i.cx, i.cy, i.width - 0.5, i.height - 0.5, near, float(view.max_range)],
+            bounds,
+            [0.0, 0.0, near + 1e-6, float(view.max_range) - 1e-6],
         ]
     )
 

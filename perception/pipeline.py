@@ -528,7 +528,8 @@ class Pipeline:
         if measured is not None and len(measured[0]) and n_det:
             xy, det = measured
             det_ids = self.tracker.detection_ids
-            confirmed = np.isin(det_ids, shown_ids[: len(tracks)])
+            # a handful of detections and tracks: one comparison table beats np.isin
+            confirmed = (det_ids[:, None] == shown_ids[None, : len(tracks)]).any(axis=1)
             owner_of = np.where(confirmed, det_ids, -2)
             # a hazard not confirmed yet (a confirmed track's detection can be one too when
             # the track reports a remembered nearest point: it stays the track's)
