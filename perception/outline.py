@@ -9,8 +9,10 @@ each frame also gives every obstacle's measured points (:class:`Outline`):
   grid of ``voxel_size / OUTLINE_REFINE`` (1.25 cm at 5 cm voxels): per fine cell the
   point nearest the base origin, so every measured point of the cluster lies within
   ``sqrt(2) * voxel_size / OUTLINE_REFINE`` (1.8 cm) of an outline point
-  (:func:`depth_outline` in one compiled pass over the frame's cell keys; clouds and
-  scans through :func:`points_outline`);
+  (binned inside pass 2, :func:`depth_cell_stats_outline`, each fine cell inside its
+  voxel column, and kept per cluster by :func:`fine_outline`; with the threaded passes
+  one compiled pass of its own over the frame's cell keys, :func:`depth_outline`; clouds
+  and scans through :func:`points_outline`);
 * **drop-offs**: each drop-off's edge bounds (one per image block,
   :mod:`perception.dropoffs`) joined in order of bearing every 2 cm where neighbours
   are closer than ``EDGE_JOIN`` (:func:`edge_polyline`);
@@ -18,7 +20,11 @@ each frame also gives every obstacle's measured points (:class:`Outline`):
   drop-offs), carried by the ego-motion like the tracks, are kept while they are out of
   the sensor's view and younger than ``tracking.memory_s``, and while their track is
   alive; a point that comes back into view is forgotten (the sensor sees there again).
-  As the robot passes a wall, the part that leaves the view stays an outline.
+  As the robot passes a wall, the part that leaves the view stays an outline. The
+  memory is a set of preallocated arrays; moving, forgetting, selecting and appending are
+  compiled passes over them.
+
+The cost per frame is measured in docs/benchmarks.md ("The outline's cost").
 
 Which points a frame reports (``PerceptionResult.outline``): those of the detections of
 confirmed tracks (owner: the track id), of drop-off tracks (``DROPOFF_ID_OFFSET`` + id),

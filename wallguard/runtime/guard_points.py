@@ -24,7 +24,8 @@ first, at most ``max_points`` of them. The sources:
 Bound on the count: ``max_points`` (2000) in all, the nearest to the footprint kept, so
 a far wall never displaces a near one; at 2 cm that is 40 m of outline, more than the
 walls within 3 m of a 1.1 m chair in a 1 m corridor (2 x 7.1 m). The cost is measured
-in docs/safety.md (``wallguard bench perception``).
+in docs/benchmarks.md ("The outline's cost": ``perceived_points`` 0.25 ms and the
+scene's points 0.09 ms a period in the cluttered room).
 
 Moving obstacles: the points are where the obstacle is (was seen) this frame; the loop
 adds the predicted positions of moving obstacles from their X_o and velocity. The
