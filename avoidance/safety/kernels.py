@@ -26,8 +26,8 @@ FloatArray = npt.NDArray[np.float64]
 P_YIELD, P_MAX_SPEED, P_LATENCY_BUDGET, P_STOP_MARGIN, P_MAX_ANGULAR = 0, 1, 2, 3, 4
 P_COMFORT_ACCEL, P_COMFORT_JERK, P_EMERGENCY_DECEL = 5, 6, 7
 P_RECTANGLE, P_RADIUS, P_HALF_X, P_HALF_Y, P_CENTRE_X, P_CENTRE_Y = 8, 9, 10, 11, 12, 13
-P_SMALL_SPEED, P_RESPONSE = 14, 15
-N_PARAMS = 16
+P_SMALL_SPEED, P_RESPONSE, P_JERK_LIMIT = 14, 15, 16
+N_PARAMS = 17
 
 #: Reason codes written to ``out[6]`` (the reference's strings, in this order).
 REASONS = ("free", "intent", "yield", "stop-distance", "comfort", "fault")
@@ -299,6 +299,18 @@ def decide(
         if math.hypot(lx - apx, ly - apy) <= j_comfort * dt * (1.0 + 1e-9) or through_zero:
             outx, outy = tx, ty
             accx, accy = lx, ly
+    # the output's speed within the comfort jerk too (a drive follows |v|; the layer's
+    # _smooth_speed); a stop landing on zero is left as it is
+    speed_out = math.hypot(outx, outy)
+    if speed_out > 0.0 and v_speed > small:
+        rate_before = (apx * vpx + apy * vpy) / v_speed
+        rate = (speed_out - v_speed) / dt
+        limited = min(max(rate, rate_before - jd), rate_before + jd)
+        limited = min(max(limited, -a_comfort), a_comfort)
+        if limited != rate:
+            kept = max(v_speed + limited * dt, 0.0)
+            outx, outy = outx * (kept / speed_out), outy * (kept / speed_out)
+            accx, accy = (outx - vpx) / dt, (outy - vpy) / dt
     if reason == _FREE and math.hypot(outx - tx, outy - ty) > 1e-9:
         reason = _COMFORT
     # never faster than the operator asked, except while braking down to it
@@ -356,7 +368,7 @@ def decide(
             accx, accy = (outx - vpx) / dt, (outy - vpy) / dt
             braking = (v_speed - math.hypot(outx, outy)) / dt
             jolt = math.hypot(accx - apx, accy - apy) / dt
-            emergency = braking > a_comfort + 1e-9 or jolt > j_comfort * (1.0 + 1e-9)
+            emergency = braking > a_comfort + 1e-9 or jolt > params[P_JERK_LIMIT] * (1.0 + 1e-9)
             if emergency:
                 accx, accy = 0.0, 0.0  # the comfort tracker starts afresh from here
     # §3: a period beyond the comfort limits (an intent cut, a landing on a moving cap) is
@@ -365,7 +377,8 @@ def decide(
     if not emergency and not (outx == 0.0 and outy == 0.0):
         jolt = math.hypot(accx - apx, accy - apy) / dt
         emergency = (
-            jolt > COMFORT_TOLERANCE * j_comfort or math.hypot(accx, accy) > COMFORT_TOLERANCE * a_comfort
+            jolt > COMFORT_TOLERANCE * params[P_JERK_LIMIT]
+            or math.hypot(accx, accy) > COMFORT_TOLERANCE * a_comfort
         )
     out[0], out[1], out[2], out[3] = outx, outy, accx, accy
     out[4] = 1.0 if emergency else 0.0

@@ -58,6 +58,10 @@ FloatArray = npt.NDArray[np.float64]
 #: cos of the largest angle (rad) between two directions that count as the same one
 #: (the compiled kernel's own copy must be equal).
 ALIGNED = math.cos(1e-3)
+#: Share of the comfort jerk the layer's output aims at (the stopping rule's S-curve, the
+#: tracker, the speed's rate): the drive's response and a differential drive's turn add to
+#: the executed motion's jerk, which the figures hold to the limit itself.
+TRACK_JERK_SHARE = 0.9
 #: A period whose commanded acceleration or jerk exceeds the comfort limits by more than
 #: this factor is an emergency (docs/safety.md §3; the kernel's own copy must be equal).
 COMFORT_TOLERANCE = 1.05
@@ -303,7 +307,8 @@ class SafetyLayer:
             packed[k.P_STOP_MARGIN] = settings.stop_margin + CHECK_SPACING
             packed[k.P_MAX_ANGULAR] = limits.max_angular_speed
             packed[k.P_COMFORT_ACCEL] = limits.comfort_acceleration
-            packed[k.P_COMFORT_JERK] = limits.comfort_jerk
+            packed[k.P_COMFORT_JERK] = TRACK_JERK_SHARE * limits.comfort_jerk
+            packed[k.P_JERK_LIMIT] = limits.comfort_jerk
             packed[k.P_EMERGENCY_DECEL] = limits.emergency_deceleration
             packed[k.P_RECTANGLE] = 0.0 if footprint.shape == "circle" else 1.0
             packed[k.P_RADIUS] = footprint.radius
@@ -440,7 +445,7 @@ class SafetyLayer:
                 normals,
                 latency,
                 limits.comfort_acceleration,
-                limits.comfort_jerk,
+                TRACK_JERK_SHARE * limits.comfort_jerk,
             )
             previous = _norm(self._v)
             if previous > SMALL_SPEED:
@@ -454,7 +459,7 @@ class SafetyLayer:
                         normals,
                         latency,
                         limits.comfort_acceleration,
-                        limits.comfort_jerk,
+                        TRACK_JERK_SHARE * limits.comfort_jerk,
                     ),
                 )
             if cap < speed:
@@ -464,6 +469,7 @@ class SafetyLayer:
         # §3: comfort limits on the output
         asked = max(_norm(command), _norm(wanted) if settings.yield_ else 0.0)
         out, accel = self._track(target, dt, asked)
+        out, accel = self._smooth_speed(out, accel, dt)
         if reason == "free" and _norm(out - target) > 1e-9:
             reason = "comfort"
         # never faster than the operator asked, except while braking down to it
@@ -589,7 +595,7 @@ class SafetyLayer:
         ``bound`` (the operator's speed), so a turn at full speed does not swing out past it.
         """
         a_max = self.profile.limits.comfort_acceleration
-        j_max = self.profile.limits.comfort_jerk
+        j_max = TRACK_JERK_SHARE * self.profile.limits.comfort_jerk
         v, a = self._v, self._a
         jd = j_max * dt
 
@@ -628,6 +634,31 @@ class SafetyLayer:
                 out = target.copy()
                 accel = landing
         return out, accel
+
+    def _smooth_speed(
+        self, out: FloatArray, accel: FloatArray, dt: float
+    ) -> tuple[FloatArray, FloatArray]:
+        """§3: the output's speed, not only its vector, within the comfort jerk: a drive
+        follows the speed |v| (a differential drive's forward speed) and while the vector
+        turns, |v| can change its rate faster than the vector's jerk limit lets the vector.
+        The speed's rate moves by at most jerk dt from the previous one (the previous
+        acceleration along the previous velocity) and stays within the comfort
+        acceleration; a stop landing on zero is left as it is."""
+        before = _norm(self._v)
+        speed = _norm(out)
+        if speed == 0.0 or before <= SMALL_SPEED:
+            return out, accel
+        limits = self.profile.limits
+        rate_before = float(self._a @ self._v) / before
+        rate = (speed - before) / dt
+        step = TRACK_JERK_SHARE * limits.comfort_jerk * dt
+        limited = min(max(rate, rate_before - step), rate_before + step)
+        limited = min(max(limited, -limits.comfort_acceleration), limits.comfort_acceleration)
+        if limited == rate:
+            return out, accel
+        kept = max(before + limited * dt, 0.0)
+        out = out * (kept / speed)
+        return out, (out - self._v) / dt
 
     def _emergency(
         self,
