@@ -273,3 +273,26 @@ def test_the_bucket_selection_is_a_stable_sort_cut_at_the_bound():
             order = np.argsort(gaps, kind="stable")[:bound]
             assert np.array_equal(got_index, index[order])
             assert np.array_equal(got_gaps, gaps[order])
+
+
+def test_the_compiled_footprint_clearance_equals_the_numpy_distance():
+    # footprint_clearances' loop is compiled; guarding._signed_distance is its reference
+    from wallguard.runtime.geometry_kernels import footprint_min_distances
+    from wallguard.runtime.guarding import _signed_distance
+
+    rng = np.random.default_rng(5)
+    poses = np.column_stack([rng.uniform(-1, 1, (40, 2)), rng.uniform(-3, 3, 40)])
+    times = rng.uniform(0, 2, 40)
+    points = rng.uniform(-3, 3, (300, 2))
+    velocity = rng.uniform(-0.5, 0.5, (300, 2))
+    grow = rng.uniform(0, 0.3, 300)
+    for fp in (CHAIR.footprint, load_profile("create2").footprint):
+        out = np.empty(40)
+        c = fp.centre_base
+        footprint_min_distances(
+            poses, times, points, velocity, grow, fp.shape != "circle", float(fp.radius),
+            fp.length / 2, fp.width / 2, float(c[0]), float(c[1]), out,
+        )
+        at = points[None] + times[:, None, None] * velocity[None]
+        expected = (_signed_distance(fp, poses, at) - grow[None]).min(axis=1)
+        np.testing.assert_allclose(out, expected, atol=1e-12)

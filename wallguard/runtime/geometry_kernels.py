@@ -356,7 +356,94 @@ def integrate_path(
         rows[k, 5] = vy
 
 
+#: Points per chunk of :func:`footprint_min_distances` (outlines are sampled in order, so a
+#: chunk is a short stretch of one outline: one bounding circle skips it whole).
+_CHUNK = 32
+
+
+@nb.njit(cache=True, nogil=True)
+def footprint_min_distances(
+    poses: FloatArray,
+    times: FloatArray,
+    points: FloatArray,
+    velocity: FloatArray,
+    grow: FloatArray,
+    rectangle: bool,
+    radius: float,
+    half_x: float,
+    half_y: float,
+    centre_x: float,
+    centre_y: float,
+    out: FloatArray,
+) -> None:
+    """``out[k]``: the least signed distance (m) from the footprint at ``poses[k]``
+    ((T, 3) x, y, theta of the rotation centre) to the points ``points + times[k] *
+    velocity`` ((N, 2) each) less their ``grow`` (N,) radii: a circle of ``radius`` or a
+    rectangle of half sizes ``half_x``, ``half_y``, centred at (``centre_x``,
+    ``centre_y``) in the base frame. The loop of ``footprint_clearances``.
+
+    Points go in chunks of :data:`_CHUNK` with a bounding circle at each pose's time; a
+    chunk whose circle lies farther from the footprint's bounding circle than the least
+    distance found so far is skipped (its points cannot be nearer), the chunk nearest at
+    the previous pose is measured first."""
+    n = points.shape[0]
+    n_chunks = (n + _CHUNK - 1) // _CHUNK
+    reach = (
+        math.hypot(half_x, half_y) if rectangle else radius
+    ) + math.hypot(centre_x, centre_y)
+    # each chunk's centre and velocity (means), radius at t = 0 and spread of velocities:
+    # at time t its points lie within r0 + spread t of c0 + t v
+    c0x = np.empty(n_chunks)
+    c0y = np.empty(n_chunks)
+    vmx = np.empty(n_chunks)
+    vmy = np.empty(n_chunks)
+    r0 = np.empty(n_chunks)
+    spread = np.empty(n_chunks)
+    for q in range(n_chunks):
+        lo, hi = q * _CHUNK, min(n, (q + 1) * _CHUNK)
+        mx = my = ux = uy = 0.0
+        for j in range(lo, hi):
+            mx += points[j, 0]
+            my += points[j, 1]
+            ux += velocity[j, 0]
+            uy += velocity[j, 1]
+        m = hi - lo
+        c0x[q], c0y[q], vmx[q], vmy[q] = mx / m, my / m, ux / m, uy / m
+        r, w = 0.0, 0.0
+        for j in range(lo, hi):
+            r = max(r, math.hypot(points[j, 0] - c0x[q], points[j, 1] - c0y[q]) + grow[j])
+            w = max(w, math.hypot(velocity[j, 0] - vmx[q], velocity[j, 1] - vmy[q]))
+        r0[q], spread[q] = r, w
+    first_chunk = 0
+    for k in range(poses.shape[0]):
+        c, s = math.cos(poses[k, 2]), math.sin(poses[k, 2])
+        x, y, t = poses[k, 0], poses[k, 1], times[k]
+        best = math.inf
+        best_chunk = first_chunk
+        for step in range(n_chunks):
+            q = (first_chunk + step) % n_chunks
+            gap = math.hypot(c0x[q] + t * vmx[q] - x, c0y[q] + t * vmy[q] - y)
+            if gap - r0[q] - spread[q] * abs(t) - reach >= best:
+                continue
+            for j in range(q * _CHUNK, min(n, (q + 1) * _CHUNK)):
+                dx = points[j, 0] + t * velocity[j, 0] - x
+                dy = points[j, 1] + t * velocity[j, 1] - y
+                lx = c * dx + s * dy - centre_x
+                ly = -s * dx + c * dy - centre_y
+                if rectangle:
+                    d = _box_gap(abs(lx) - half_x, abs(ly) - half_y)
+                else:
+                    d = math.hypot(lx, ly) - radius
+                d -= grow[j]
+                if d < best:
+                    best = d
+                    best_chunk = q
+        first_chunk = best_chunk
+        out[k] = best
+
+
 __all__ = [
+    "footprint_min_distances",
     "integrate_path",
     "inverse_rigid_transform",
     "nearest_of",

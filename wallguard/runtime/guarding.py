@@ -265,12 +265,23 @@ def footprint_clearances(
     grow = np.concatenate([np.asarray(radii, dtype=np.float64), np.zeros(int(keep.sum()))])
     if len(points) == 0:
         return out
-    chunk = max(1, 2_000_000 // max(len(points), 1))
-    for first in range(0, len(poses), chunk):
-        p = poses[first : first + chunk]
-        t = times[first : first + chunk]
-        at = points[None, :, :] + t[:, None, None] * velocity[None, :, :]
-        out[first : first + chunk] = (_signed_distance(fp, p, at) - grow[None, :]).min(axis=1)
+    from wallguard.runtime.geometry_kernels import footprint_min_distances
+
+    centre = fp.centre_base
+    footprint_min_distances(
+        np.ascontiguousarray(poses),
+        np.ascontiguousarray(times),
+        np.ascontiguousarray(points),
+        np.ascontiguousarray(velocity),
+        np.ascontiguousarray(grow),
+        fp.shape != "circle",
+        float(fp.radius),
+        fp.length / 2.0,
+        fp.width / 2.0,
+        float(centre[0]),
+        float(centre[1]),
+        out,
+    )
     return out
 
 
