@@ -239,7 +239,13 @@ class SafetyLayer:
         if index < 0:
             return self._kept(np.zeros(3), command, c, s, False, True, slack)
         kept = options.twists[index]
-        return self._kept(kept, command, c, s, True, not bool(options.comfortable[index]), slack)
+        # a choice beyond one period's comfort change, or a cut that jerks the speed by more
+        # than the comfort jerk allows in one period, is an emergency (and counted)
+        jolt = float(np.hypot(kept[0] - command[0], kept[1] - command[1])) / (dt * dt)
+        harsh = jolt > COMFORT_TOLERANCE * limits.comfort_jerk
+        return self._kept(
+            kept, command, c, s, True, harsh or not bool(options.comfortable[index]), slack
+        )
 
     def _kept(
         self,

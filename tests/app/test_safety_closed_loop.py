@@ -196,13 +196,15 @@ class Release:
 
 @pytest.mark.parametrize("profile_name", ["create2", "wheelchair"])
 def test_releasing_the_command_stops_within_the_comfortable_distance_plus_latency(profile_name):
-    # issue 10: with the exp-1 wall 0.59 m ahead the paper's inertia carried it 0.37 m on
+    # issue 10: with the exp-1 wall 0.59 m ahead the paper's inertia carried it 0.37 m on;
+    # here 0.9 m ahead at the release, so that the stopping rule does not bind before it
+    # (with the drive's response in the rule, 0.59 m is inside the chair's comfortable stop)
     profile = load_profile(profile_name)
     speed, at, period = min(0.6, profile.limits.max_speed), 0.5, 0.02  # create2: 0.5 m/s
     scene = Scene(
         robot=RobotSpec(mode="constant", velocity=(speed, 0.0), speed=speed, max_speed=2.0),
         obstacles=(
-            CircleObstacle((front(profile_name) + speed * at + 0.59 + PILLAR, 0.0), PILLAR),
+            CircleObstacle((front(profile_name) + speed * at + 0.9 + PILLAR, 0.0), PILLAR),
         ),
         duration=4.0,
         dt=period,
@@ -233,9 +235,10 @@ def test_releasing_the_command_stops_within_the_comfortable_distance_plus_latenc
     v = float(np.hypot(*ticks[released - 1].velocity))
     travelled = ticks[-1].pose[0] - ticks[released].pose[0]
     lim = profile.limits
-    latency = max(profile.safety.latency_budget, period)
+    # the reaction the rule charges: latency and the drive's response time
+    latency = max(profile.safety.latency_budget, period) + profile.drive.response_time
     bound = float(stopping_distance(v, latency, lim.comfort_acceleration, lim.comfort_jerk))
-    assert v == pytest.approx(speed, abs=0.01)  # (the wheelchair's cap binds a little)
+    assert v == pytest.approx(speed, abs=0.01)
     assert ticks[-1].speed == 0.0
     assert travelled <= bound
     assert travelled >= v * v / (2 * lim.comfort_acceleration)  # a ramp, not a wall
