@@ -307,7 +307,7 @@ def decide(
         rate = (speed_out - v_speed) / dt
         limited = min(max(rate, rate_before - jd), rate_before + jd)
         limited = min(max(limited, -a_comfort), a_comfort)
-        if limited != rate:
+        if limited != rate and not (limited > rate and outx * cx + outy * cy < 0.0):
             kept = max(v_speed + limited * dt, 0.0)
             outx, outy = outx * (kept / speed_out), outy * (kept / speed_out)
             accx, accy = (outx - vpx) / dt, (outy - vpy) / dt

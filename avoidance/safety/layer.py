@@ -475,7 +475,7 @@ class SafetyLayer:
         # §3: comfort limits on the output
         asked = max(_norm(command), _norm(wanted) if settings.yield_ else 0.0)
         out, accel = self._track(target, dt, asked)
-        out, accel = self._smooth_speed(out, accel, dt)
+        out, accel = self._smooth_speed(out, accel, dt, command)
         if reason == "free" and _norm(out - target) > 1e-9:
             reason = "comfort"
         # never faster than the operator asked, except while braking down to it
@@ -642,14 +642,16 @@ class SafetyLayer:
         return out, accel
 
     def _smooth_speed(
-        self, out: FloatArray, accel: FloatArray, dt: float
+        self, out: FloatArray, accel: FloatArray, dt: float, command: FloatArray
     ) -> tuple[FloatArray, FloatArray]:
         """§3: the output's speed, not only its vector, within the comfort jerk: a drive
         follows the speed |v| (a differential drive's forward speed) and while the vector
         turns, |v| can change its rate faster than the vector's jerk limit lets the vector.
         The speed's rate moves by at most jerk dt from the previous one (the previous
         acceleration along the previous velocity) and stays within the comfort
-        acceleration; a stop landing on zero is left as it is."""
+        acceleration; a stop landing on zero is left as it is, and so is an output with a
+        part against the ``command`` (2,) that the limit would make slow down later: intent
+        ranks above comfort."""
         before = _norm(self._v)
         speed = _norm(out)
         if speed == 0.0 or before <= SMALL_SPEED:
@@ -660,7 +662,7 @@ class SafetyLayer:
         step = TRACK_JERK_SHARE * limits.comfort_jerk * dt
         limited = min(max(rate, rate_before - step), rate_before + step)
         limited = min(max(limited, -limits.comfort_acceleration), limits.comfort_acceleration)
-        if limited == rate:
+        if limited == rate or (limited > rate and float(out @ command) < 0.0):
             return out, accel
         kept = max(before + limited * dt, 0.0)
         out = out * (kept / speed)

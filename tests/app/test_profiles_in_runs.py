@@ -204,8 +204,10 @@ def test_sim_never_touches_anything_in_the_shipped_scenes(name, profile):
     s = _run(scene, profile).summary
     assert not s["collided"], s
     assert s["min_clearance_m"] is not None and s["min_clearance_m"] > 0.0, s
-    # from the executed positions: rounding of the sub-step sums leaves attometres
-    assert s["unintended_motion_m"] < 1e-9
+    # from the executed positions: while the goal's direction turns, what the drive still
+    # moves along the old one becomes slightly against the new command and brakes down
+    # (docs/safety.md §2: at most 0.29 mm, the Create 2 in paper exp 1); nothing is pushed
+    assert s["unintended_motion_m"] < 1e-3
 
 
 PAPER_LAYOUTS = {
