@@ -110,7 +110,9 @@ def test_the_realsense_source_takes_mount_and_limits_from_a_template(tmp_path):
         config=_playback(REAL / "d435_one_frame.bag"), template=template, real_time=False
     )
     try:
-        got = source.next_frame(2.0)
+        # librealsense starts its playback thread first: on a loaded 2-core machine that
+        # took more than 2 s (the wait ends as soon as the frame is there)
+        got = source.next_frame(10.0)
     finally:
         source.close()
     assert got is not None
