@@ -1,4 +1,4 @@
-"""The real recordings in ../shared/data/real process end to end (``wallguard process``)."""
+"""The real recordings in tests/data/real process end to end (``wallguard process``)."""
 
 from __future__ import annotations
 
@@ -9,13 +9,13 @@ from pathlib import Path
 from wallguard import outputs as out_files
 from wallguard.cli import main
 
-REAL = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "real"
+REAL = Path(__file__).resolve().parents[1] / "data" / "real"  # tests/data/real
 
 
 def _real(name: str) -> str:
     path = REAL / name
-    # the shared data sits beside the repository here and in CI: a missing file is a failure
-    assert path.is_file(), f"missing shared recording {path}"
+    # the recordings are in the project (tests/data/real): a missing file is a failure
+    assert path.is_file(), f"missing real recording {path} (tests/data/real)"
     return str(path)
 
 

@@ -23,7 +23,7 @@ from wallguard.runtime.frame_sources import (
 )
 from wallguard.runtime.loop import VirtualClock
 
-REAL = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "real"
+REAL = Path(__file__).resolve().parents[1] / "data" / "real"  # tests/data/real
 
 
 def _record_software_device(

@@ -1,4 +1,4 @@
-"""Fixtures of the datasets tests: the shared real recordings and small scenes."""
+"""Fixtures of the datasets tests: the real recordings and small scenes."""
 
 from __future__ import annotations
 
@@ -8,17 +8,15 @@ import pytest
 
 from interfaces.scene import BoxObstacle, CircleObstacle, PointObstacle, RobotSpec, Scene
 
-#: ``../shared`` beside the repository root (CI has it there too).
-SHARED = Path(__file__).resolve().parents[2] / ".." / "shared"
+#: The real recordings, kept in the project (tests/data/real, with their licences).
+REAL_DATA = Path(__file__).resolve().parents[1] / "data" / "real"
 
 
 @pytest.fixture(scope="session")
 def real_data() -> Path:
     """The folder of real recordings; missing is a failure, never a skip."""
-    folder = (SHARED / "data" / "real").resolve()
-    assert folder.is_dir(), (
-        f"shared real data not found at {folder}: the tests need ../shared beside the repo"
-    )
+    folder = REAL_DATA.resolve()
+    assert folder.is_dir(), f"real recordings not found at {folder} (tests/data/real)"
     return folder
 
 

@@ -1,4 +1,4 @@
-"""Real recorded frames (../shared/data/real): they run through and give plausible obstacles.
+"""Real recorded frames (tests/data/real): they run through and give plausible obstacles.
 
 None of them comes with the camera's mount, so the floor is estimated (ground = "auto").
 """
