@@ -89,8 +89,15 @@ def test_the_realsense_source_delivers_a_recorded_cameras_frames_through_libreal
     finally:
         source.close()
     assert source.exhausted
-    assert [int(f.depth[0, 0]) for f in frames] == [1000, 1100, 1200, 1300, 1400]
-    assert [f.timestamp for f in frames] == pytest.approx([k / 30 for k in range(5)], abs=1e-6)
+    # real-time playback: librealsense drops a frame the reader was not ready for (a host
+    # stall of more than a frame period: seen once in a cold clone); what arrives comes in
+    # order, first and last included, each with its own recorded time
+    values = [int(f.depth[0, 0]) for f in frames]
+    recorded = [1000, 1100, 1200, 1300, 1400]
+    assert values[0] == 1000 and values[-1] == 1400 and len(values) >= 4
+    assert values == sorted(set(values)) and set(values) <= set(recorded)
+    expected = [recorded.index(v) / 30 for v in values]
+    assert [f.timestamp for f in frames] == pytest.approx(expected, abs=1e-6)
     sensor = frames[0].sensor
     assert sensor.intrinsics == Intrinsics(64, 48, 50.0, 50.0, 31.5, 23.5)
     assert sensor.depth_scale == 1000.0  # 0.001 m per unit, read from the device
