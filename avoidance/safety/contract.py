@@ -64,7 +64,7 @@ class SafetyDecision:
         reason: the rule that bound, in words ("free", "stop-distance", "intent",
             "comfort", "yield", "off", "fault": a non-finite input, the robot stops).
         max_angular_speed: rad/s, the yaw rate the tracker may use this period (the
-            footprint's sweep while turning is part of the stopping rule); inf: no limit.
+            profile's; turning near obstacles is checked by ``admit``); inf: no limit.
         clearance: metres, the smallest boundary distance to a reported point (inf: none).
     """
 

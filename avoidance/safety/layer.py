@@ -9,23 +9,30 @@ Each command period, in this order:
    a seen sector), and the result is cut to |X'_e|. A zero command gives zero. With
    ``yield = true`` the model may also move with no command or against it (the paper's
    yielding), but only in a direction the sensors see now.
-2. **Stopping rule (§1).** For every reported point (obstacles and this frame's unconfirmed
-   hazards), the speed along the chosen direction is capped so that a comfortable stop
-   (comfort deceleration, jerk-limited S-curve, after the latency) ends ``stop_margin``
-   short of it (:mod:`avoidance.safety.braking`). Turning is limited so that the footprint's
-   sweep eats at most a quarter of any point's free distance, and that sweep is taken off
-   each distance.
+2. **Stopping rule (§1), shaping.** For every reported point (the guard's points: outlines,
+   memory, drop-off edges, hazards, predicted walkers), the speed along the chosen direction
+   is capped so that a comfortable stop (comfort deceleration, jerk-limited S-curve, after
+   the latency and the drive's response, less the drive's lag) ends ``stop_margin`` and the
+   motion check's spacing short of it (:mod:`avoidance.safety.braking`).
 3. **Comfort (§3).** The output follows that target with its acceleration and jerk limited
-   to the profile's comfort limits (a jerk-limited second-order tracker), so a jump of the
+   to the profile's comfort limits (a jerk-limited second-order tracker, its speed's rate
+   jerk-limited too, aiming at :data:`TRACK_JERK_SHARE` of the jerk), so a jump of the
    model's velocity (an obstacle leaving the outer wall with M_e = 0) never reaches the
-   wheels.
+   wheels; the output then keeps to the intent rules and lies in seen space (or brakes
+   along its own direction).
 4. **Emergency (§1).** If the comfortable output is faster than an emergency stop
    (emergency deceleration, no jerk ramp) allows, the output is cut to that speed:
    ``emergency = True``. A cut that the drive could not deliver along the new direction
    (more than the emergency deceleration in one period) brakes along the previous
-   direction instead, which by construction can always stop.
+   direction instead. A period beyond :data:`COMFORT_TOLERANCE` of the comfort limits is an
+   emergency too.
+5. **The last word (§1), :meth:`SafetyLayer.admit`.** The drive's own command (after the
+   tracker) is checked along the motion the drive will make against every reported point
+   (:mod:`avoidance.safety.motion`); one that fails is replaced by the admissible motion
+   closest to it (:mod:`avoidance.safety.choose`), or a stop.
 
-The layer keeps only the previous output velocity and acceleration. Its period runs in
+The layer keeps its previous output velocity and acceleration, the drive's last command and
+its measured speed (for the lag). Its shaping period runs in
 one compiled call (:mod:`avoidance.safety.kernels`, about 20 times faster than numpy on
 2-vectors); ``SafetyLayer(profile, compiled=False)`` runs this module's numpy code, the
 reference the compiled one is tested against (``tests/avoidance/test_safety_compiled.py``).
